@@ -40,10 +40,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from swarm.controllers import AgentState, Controller, Neighbours, make_controller  # noqa: E402
-from swarm.grid import OccupancyGrid  # noqa: E402
-from swarm.scenario import AgentSpec  # noqa: E402
-from swarm.thetastar import NoPathError, ThetaStar  # noqa: E402
+from swarm.control.controllers import AgentState, Controller, Neighbours, make_controller  # noqa: E402
+from swarm.core.grid import OccupancyGrid  # noqa: E402
+from swarm.planning.thetastar import NoPathError, ThetaStar  # noqa: E402
+from swarm.scenario.loader import AgentSpec  # noqa: E402
 from world.physics import World  # noqa: E402
 
 __all__ = [
@@ -126,8 +126,8 @@ class RunResult:
 
 
 def case_from_scenario(path: str | Path) -> Case:
-    """The case of a scenario TOML file (via :func:`swarm.scenario.load_scenario`)."""
-    from swarm.scenario import load_scenario
+    """The case of a scenario TOML file (via :func:`swarm.scenario.loader.load_scenario`)."""
+    from swarm.scenario.loader import load_scenario
 
     sc = load_scenario(path)
     agents = tuple(

@@ -16,21 +16,21 @@ from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from swarm.grid import MapError, OccupancyGrid
-    from swarm.maps import load_map
-    from swarm.thetastar import NoPathError, Path, ThetaStar, plan
+    from swarm.core.grid import MapError, OccupancyGrid
+    from swarm.core.maps import load_map
+    from swarm.planning.thetastar import NoPathError, Path, ThetaStar, plan
 
 __all__ = ["MapError", "NoPathError", "OccupancyGrid", "Path", "ThetaStar", "load_map", "plan"]
 __version__ = "0.1.0"
 
 _LAZY = {
-    "MapError": "swarm.grid",
-    "OccupancyGrid": "swarm.grid",
-    "load_map": "swarm.maps",
-    "plan": "swarm.thetastar",
-    "Path": "swarm.thetastar",
-    "ThetaStar": "swarm.thetastar",
-    "NoPathError": "swarm.thetastar",
+    "MapError": "swarm.core.grid",
+    "OccupancyGrid": "swarm.core.grid",
+    "load_map": "swarm.core.maps",
+    "plan": "swarm.planning.thetastar",
+    "Path": "swarm.planning.thetastar",
+    "ThetaStar": "swarm.planning.thetastar",
+    "NoPathError": "swarm.planning.thetastar",
 }
 
 

@@ -13,8 +13,8 @@ import pytest
 from conftest import Procs, write_scenario
 
 from swarm.cli import build_parser, main
-from swarm.commands.agent import _config
-from swarm.scenario import load_scenario
+from swarm.cli.agent import _config
+from swarm.scenario.loader import load_scenario
 
 TIMEOUT = 120
 TWO = """

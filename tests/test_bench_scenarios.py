@@ -17,8 +17,8 @@ from swarm.bench.scenarios import (
     perturbed_scenario,
     run_bench,
 )
-from swarm.report import AgentOutcome, RunRecord
-from swarm.scenario import load_scenario
+from swarm.results.report import AgentOutcome, RunRecord
+from swarm.scenario.loader import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 HEADON = str(ROOT / "scenarios/headon_corridor.toml")

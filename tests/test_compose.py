@@ -19,10 +19,10 @@ import pytest
 import yaml
 import zenoh
 
-from swarm import slots
 from swarm.cli import build_parser
-from swarm.scenario import load_scenario
-from swarm.zenoh_transport import ENV_VARS, ZENOH_PORT
+from swarm.runtime import slots
+from swarm.scenario.loader import load_scenario
+from swarm.transport.zenoh import ENV_VARS, ZENOH_PORT
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE_FILES = ("docker-compose.yml", "docker-compose.multihost.yml", "docker-compose.tls.yml")

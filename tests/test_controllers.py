@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numpy.typing import ArrayLike
 
-from swarm.controllers import (
+from swarm.control.controllers import (
     CONTROLLERS,
     AgentState,
     Controller,
@@ -24,8 +24,8 @@ from swarm.controllers import (
     make_controller,
     params_from_mapping,
 )
-from swarm.errors import InputError
-from swarm.grid import OccupancyGrid
+from swarm.core.errors import InputError
+from swarm.core.grid import OccupancyGrid
 
 OPEN = OccupancyGrid(np.zeros((100, 200), dtype=bool), resolution=0.1)  # 20 m x 10 m, no walls
 R = 0.3
@@ -327,7 +327,7 @@ def _clutter(seed: int) -> OccupancyGrid:
 
 @pytest.mark.parametrize("seed", range(6))
 def test_compiled_flow_and_obstacle_field_equal_numpy(seed: int) -> None:
-    from swarm.fields import FlowField, ObstacleField, flow_at, obstacle_repulsion_at
+    from swarm.control.fields import FlowField, ObstacleField, flow_at, obstacle_repulsion_at
 
     rng = np.random.default_rng(seed)
     grid = _clutter(seed)
@@ -383,7 +383,7 @@ def test_compiled_pair_sum_equals_the_numpy_pair_terms(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", range(8))
 def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
-    from swarm.safety import (
+    from swarm.control.safety import (
         filter_velocity,
         filter_velocity_kernel,
         obstacle_constraints,

@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from swarm.controllers import AgentState, DipoleFlowController, Neighbours, make_controller
-from swarm.grid import OccupancyGrid
-from swarm.maps import load_map
+from swarm.control.controllers import AgentState, DipoleFlowController, Neighbours, make_controller
+from swarm.core.grid import OccupancyGrid
+from swarm.core.maps import load_map
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 from conftest import OPEN_MAP, ROOT, Procs, wait_for
 
-from swarm import messages as m
-from swarm.zenoh_transport import ZenohOptions, ZenohTransport, open_transport
+from swarm.transport.zenoh import ZenohOptions, ZenohTransport, open_transport
+from swarm.wire import messages as m
 
 TIMEOUT = 90
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -291,10 +291,10 @@ def test_silent_agent_is_braked_then_lost_and_told_so_when_it_resumes() -> None:
     """The world's second signal, stepped by hand in-process (no token involved): commands
     stop -> the body brakes to rest after ``stale_after``, is ``lost`` after
     ``silence_timeout``; the agent, polled again, exits 3 "declared lost"."""
-    from swarm.agent import AgentConfig, AgentProcess
-    from swarm.errors import EXIT_NOT_ARRIVED
-    from swarm.maps import load_map
-    from swarm.transport import InProcBus
+    from swarm.agent.process import AgentConfig, AgentProcess
+    from swarm.core.errors import EXIT_NOT_ARRIVED
+    from swarm.core.maps import load_map
+    from swarm.transport.base import InProcBus
     from world.process import WorldConfig, WorldProcess
 
     t = [0.0]

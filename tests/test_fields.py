@@ -1,4 +1,4 @@
-"""The physics of swarm.fields pinned: eq. (1), the obstacle repulsion, eq. (2), eq. (3)."""
+"""The physics of swarm.control.fields pinned: eq. (1), the obstacle repulsion, eq. (2), eq. (3)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from swarm.fields import FlowField, ObstacleField, combine, dipole_force, dipole_forces
-from swarm.grid import OccupancyGrid
+from swarm.control.fields import FlowField, ObstacleField, combine, dipole_force, dipole_forces
+from swarm.core.grid import OccupancyGrid
 
 RHO = 2.0
 coord = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)

@@ -29,8 +29,8 @@ from conftest import OPEN_MAP, Procs, wait_for
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swarm import messages as m
-from swarm.zenoh_transport import ZenohOptions, open_transport
+from swarm.transport.zenoh import ZenohOptions, open_transport
+from swarm.wire import messages as m
 
 TIMEOUT = 90
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from swarm.grid import MapError, OccupancyGrid
+from swarm.core.grid import MapError, OccupancyGrid
 
 
 def _grid(

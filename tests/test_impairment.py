@@ -1,6 +1,6 @@
 """Receive-side network impairment: the wrapper's statistics, and a realtime run through it.
 
-The statistics use :class:`~swarm.transport.InProcTransport` with a hand-stepped clock, so they
+The statistics use :class:`~swarm.transport.base.InProcTransport` with a hand-stepped clock, so they
 check the wrapper itself; the run uses real processes over Zenoh on loopback.
 """
 
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from conftest import Procs, write_scenario
 
-from swarm.agent import predict_own
-from swarm.transport import ImpairedTransport, InProcBus, NetImpairment, impairment_rng
+from swarm.agent.process import predict_own
+from swarm.transport.base import ImpairedTransport, InProcBus, NetImpairment, impairment_rng
 
 
 class _Clock:
@@ -190,8 +190,8 @@ def test_sixteen_circle_and_corridor_swap_impaired_realtime(
 def test_lockstep_outcome_unchanged_by_impairment(tmp_path: Path) -> None:
     """Lockstep waits for every answer and re-sends lost states: impairment costs wall time
     only, the trajectories stay the same (docs/runtime.md, "Lockstep + impairment")."""
-    from swarm.inproc import run_inproc
-    from swarm.scenario import load_scenario
+    from swarm.runtime.inproc import run_inproc
+    from swarm.scenario.loader import load_scenario
 
     agents = FOUR_SWAP.replace("9.0, 6.0", "5.0, 6.0").replace("3.0, 6.5", "7.0, 6.5")
     agents = agents.split('[[agents]]\nid = "a3"')[0]  # a1 and a2 only, 2 m apart head-on

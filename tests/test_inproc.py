@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 from conftest import THREE, write_scenario
 
-from swarm.inproc import run_inproc
-from swarm.scenario import load_scenario
+from swarm.runtime.inproc import run_inproc
+from swarm.scenario.loader import load_scenario
 
 
 def _by_id(record: object) -> dict[str, object]:

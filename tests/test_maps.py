@@ -16,8 +16,8 @@ from PIL import Image
 from scipy import ndimage
 
 from swarm import load_map
-from swarm.grid import MapError, OccupancyGrid
-from swarm.maps import save_map_png
+from swarm.core.grid import MapError, OccupancyGrid
+from swarm.core.maps import save_map_png
 
 MAPS = Path(__file__).resolve().parent.parent / "maps"
 
@@ -430,7 +430,7 @@ def test_yaml_image_corrupt_and_all_occupied(tmp_path: Path) -> None:
 
 
 def test_map_error_is_input_error() -> None:
-    from swarm.errors import InputError
+    from swarm.core.errors import InputError
 
     assert issubclass(MapError, InputError)
 

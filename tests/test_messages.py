@@ -8,7 +8,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from swarm import messages as m
+from swarm.wire import messages as m
 
 
 def _state() -> m.State:
@@ -137,7 +137,7 @@ def test_keys_are_namespaced() -> None:
 
 
 def test_map_data_carries_a_grid_exactly() -> None:
-    from swarm.grid import OccupancyGrid
+    from swarm.core.grid import OccupancyGrid
 
     rng = np.random.default_rng(3)
     grid = OccupancyGrid(rng.random((13, 7)) < 0.3, 0.25, (1.5, -2.0), "g.png")

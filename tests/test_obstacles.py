@@ -1,4 +1,4 @@
-"""world.obstacles: the rectangle cover of the blocked cells and the border walls."""
+"""swarm.core.obstacles: the rectangle cover of the blocked cells and the border walls."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from hypothesis.extra.numpy import arrays
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from swarm.grid import OccupancyGrid
-from swarm.maps import load_map
-from world.obstacles import (
+from swarm.core.grid import OccupancyGrid
+from swarm.core.maps import load_map
+from swarm.core.obstacles import (
     border,
     cell_rectangles,
     rectangles,

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from swarm.controllers import AgentState, Neighbours, available_controllers, make_controller
-from swarm.grid import OccupancyGrid
-from swarm.orca import OrcaController, obstacle_polygons
+from swarm.control.controllers import AgentState, Neighbours, available_controllers, make_controller
+from swarm.control.orca import OrcaController, obstacle_polygons
+from swarm.core.grid import OccupancyGrid
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from swarm.grid import OccupancyGrid
-from swarm.maps import load_map
-from world.obstacles import rectangles
+from swarm.core.grid import OccupancyGrid
+from swarm.core.maps import load_map
+from swarm.core.obstacles import rectangles
 from world.physics import World, min_surface_gap
 
 BENCH = Path(__file__).resolve().parents[1] / "maps" / "benchmarks" / "anyangle" / "anya-benchmark"

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from swarm.grid import OccupancyGrid
-from swarm.plotting import agent_colour, save_run_plot, save_side_by_side
-from swarm.report import AgentOutcome, RunRecord
+from swarm.core.grid import OccupancyGrid
+from swarm.results.plotting import agent_colour, save_run_plot, save_side_by_side
+from swarm.results.report import AgentOutcome, RunRecord
 
 
 def _grid() -> OccupancyGrid:

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm.errors import InputError
-from swarm.grid import OccupancyGrid
-from swarm.report import (
+from swarm.core.errors import InputError
+from swarm.core.grid import OccupancyGrid
+from swarm.results.report import (
     AgentOutcome,
     RunRecord,
     driven_lengths,

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 from conftest import OPEN_MAP, THREE, Procs, wait_for, write_scenario
 
-from swarm import slots
 from swarm.cli import build_parser
-from swarm.errors import InputError
-from swarm.zenoh_transport import (
+from swarm.core.errors import InputError
+from swarm.runtime import slots
+from swarm.transport.zenoh import (
     DEFAULT_ENDPOINT,
     DEFAULT_ROUTER_ENDPOINT,
     ENV_VARS,
@@ -231,8 +231,8 @@ def test_identical_replicas_claim_distinct_slots(tmp_path: Path, procs: Procs, p
 
 
 def test_slot_errors(tmp_path: Path) -> None:
-    from swarm.scenario import load_scenario
-    from swarm.slots import free_slots, pick_slot
+    from swarm.runtime.slots import free_slots, pick_slot
+    from swarm.scenario.loader import load_scenario
 
     sc = load_scenario(write_scenario(tmp_path / "three.toml", THREE))
     assert pick_slot(sc, "2").id == "a2" and pick_slot(sc, "a3").id == "a3"

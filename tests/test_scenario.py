@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from swarm.errors import InputError
-from swarm.scenario import (
+from swarm.core.errors import InputError
+from swarm.planning.thetastar import ThetaStar
+from swarm.scenario.loader import (
     AgentSpec,
     apply_overrides,
     circle_positions,
@@ -20,7 +21,6 @@ from swarm.scenario import (
     subdivide_grid,
     swap_positions,
 )
-from swarm.thetastar import ThetaStar
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -64,7 +64,7 @@ def test_warehouse_needs_the_subdivision() -> None:
     scenario = load_scenario(ROOT / "scenarios" / "warehouse20.toml")
     assert len(scenario.agents) >= 20
     assert scenario.subdivide == 5
-    from swarm.scenario import check_positions
+    from swarm.scenario.loader import check_positions
 
     with pytest.raises(InputError, match=r"agents\[\d+\]\.(start|goal)"):
         check_positions(scenario_with(scenario, subdivide=1))

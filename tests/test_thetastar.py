@@ -1,4 +1,4 @@
-"""Unit tests of the Theta* planner (swarm.thetastar)."""
+"""Unit tests of the Theta* planner (swarm.planning.thetastar)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from swarm import NoPathError, Path, ThetaStar, plan
-from swarm.grid import OccupancyGrid
+from swarm.core.grid import OccupancyGrid
 
 
 def _grid(

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from pathcheck import path_violations
 
-from swarm.maps import load_map
-from swarm.thetastar import ThetaStar
+from swarm.core.maps import load_map
+from swarm.planning.thetastar import ThetaStar
 
 MAPS = FsPath(__file__).resolve().parents[1] / "maps" / "benchmarks"
 ANYANGLE = [

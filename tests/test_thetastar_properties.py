@@ -27,8 +27,8 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 from pathcheck import octile_length, path_violations
 
-from swarm.grid import OccupancyGrid
-from swarm.thetastar import NoPathError, ThetaStar
+from swarm.core.grid import OccupancyGrid
+from swarm.planning.thetastar import NoPathError, ThetaStar
 
 SETTINGS = settings(
     derandomize=True,

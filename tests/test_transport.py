@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 
-from swarm.transport import InProcBus, Transport, key_matches
-from swarm.zenoh_transport import ZenohOptions, ZenohTransport, zenoh_config
+from swarm.transport.base import InProcBus, Transport, key_matches
+from swarm.transport.zenoh import ZenohOptions, ZenohTransport, zenoh_config
 
 
 def test_key_matching() -> None:

@@ -1,15 +1,3 @@
-"""The world side of dipole-swarm: the pymunk physics of the robots and the map's obstacles."""
-
-from world.obstacles import border, cell_rectangles, rectangles
-from world.physics import AGENT, OBSTACLE, World, WorldState, min_surface_gap
-
-__all__ = [
-    "AGENT",
-    "OBSTACLE",
-    "World",
-    "WorldState",
-    "border",
-    "cell_rectangles",
-    "min_surface_gap",
-    "rectangles",
-]
+"""The world side of dipole-swarm: the pymunk physics of the robots (:mod:`world.physics`) and the
+world process behind the runtime's messages (:mod:`world.process`). Import the modules you need;
+this package imports nothing on its own."""

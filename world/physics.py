@@ -6,12 +6,12 @@ a benchmark) and answers in numpy arrays.
 Model (all SI: metres, seconds, kilograms; world frame x right, y up):
 
 * Obstacles are static boxes: the merged rectangles of the blocked cells
-  (:func:`world.obstacles.rectangles`) plus four walls just outside the map
-  (:func:`world.obstacles.border`). Collision type :data:`OBSTACLE`.
+  (:func:`swarm.core.obstacles.rectangles`) plus four walls just outside the map
+  (:func:`swarm.core.obstacles.border`). Collision type :data:`OBSTACLE`.
 * Lazy obstacles (big maps): pymunk becomes unstable with tens of thousands of static shapes,
   and a map of scattered blocked cells (``random512-20``) needs about 37 000 boxes. From
   :data:`LAZY_OBSTACLE_THRESHOLD` rectangles on (or with ``lazy_obstacles=True``) the blocked
-  cells are covered tile by tile (:func:`world.obstacles.tile_obstacles`, tiles of
+  cells are covered tile by tile (:func:`swarm.core.obstacles.tile_obstacles`, tiles of
   ``tile_cells`` cells, no box crosses a tile border) and only the boxes of *active* tiles are
   shapes in the space; the four border walls always are. Every ``activation_period`` physics
   steps, before the step, every tile within :attr:`World.activation_margin` (max-norm) of an
@@ -65,8 +65,8 @@ import pymunk.batch
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from swarm.grid import OccupancyGrid
-from world.obstacles import ObstacleTiles, border, rectangles, tile_obstacles
+from swarm.core.grid import OccupancyGrid
+from swarm.core.obstacles import ObstacleTiles, border, rectangles, tile_obstacles
 
 __all__ = [
     "ACTIVATION_SAFETY",

@@ -2,13 +2,13 @@
 
 :class:`WorldProcess` is a non-blocking state machine: :meth:`WorldProcess.poll` drains every
 inbox once, maybe advances the clock by one tick, and returns. A thin driver calls it in a loop
-(:func:`serve` for a real process, :mod:`swarm.inproc` for the in-process runner), so both
+(:func:`serve` for a real process, :mod:`swarm.runtime.inproc` for the in-process runner), so both
 drivers run the very same code.
 
 One tick ``k`` (``steps_per_tick = round(1 / (rate * dt))`` physics steps):
 
 1. *Boundary*: apply due spawn requests (``World.check_spawn`` validates them; the world also
-   refuses beyond ``max_agents``), then broadcast :class:`~swarm.messages.State` ``k``.
+   refuses beyond ``max_agents``), then broadcast :class:`~swarm.wire.messages.State` ``k``.
    In lockstep the boundary *holds* while the scenario schedule says an agent is due to spawn
    (until its request arrives) or to fail (until its liveliness token is gone), each bounded
    by a wall timeout; a ``schedule`` event tells the launcher what to do.
@@ -39,11 +39,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm import messages as m
-from swarm.grid import OccupancyGrid
-from swarm.report import AgentOutcome, AgentStatus, RunRecord
-from swarm.scenario import AgentSpec
-from swarm.transport import IncomingQuery, Transport
+from swarm.core.grid import OccupancyGrid
+from swarm.results.report import AgentOutcome, AgentStatus, RunRecord
+from swarm.scenario.loader import AgentSpec
+from swarm.transport.base import IncomingQuery, Transport
+from swarm.wire import messages as m
 from world.physics import World
 
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
@@ -525,7 +525,7 @@ class WorldProcess:
 
     # ------------------------------------------------------------------ results
     def record(self) -> RunRecord:
-        """The :class:`~swarm.report.RunRecord` of the run so far."""
+        """The :class:`~swarm.results.report.RunRecord` of the run so far."""
         cfg = self.config
         end = self._ended_wall if self._ended_wall is not None else time.monotonic()
         ids = sorted(self._index, key=self._index.__getitem__)

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from swarm.errors import EXIT_OK, InputError
+from swarm.core.errors import EXIT_OK, InputError
 
 __all__ = ["register", "run"]
 
@@ -76,7 +76,7 @@ def _points(args: argparse.Namespace, controllers: list[str]) -> list[dict[str, 
 
 def run(point: dict[str, Any], out: Path, seed: int) -> dict[str, Any]:
     """One point of the sweep as processes; returns the point with its outcome."""
-    from swarm.commands.run import run_scenario
+    from swarm.cli.run import run_scenario
 
     t0 = time.monotonic()
     _folder, rep = run_scenario(
@@ -149,7 +149,7 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the sweep, print the table, write JSON and the plot."""
-    from swarm.controllers import available_controllers
+    from swarm.control.controllers import available_controllers
 
     known = available_controllers()
     controllers = args.controllers or [c for c in ("dipole-flow", "orca") if c in known]

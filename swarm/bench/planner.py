@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.errors import EXIT_OK, InputError
+from swarm.core.errors import EXIT_OK, InputError
 
 DEFAULT_DATA = "maps/benchmarks/anyangle"
 MAPS = {
@@ -95,8 +95,8 @@ def _first_call(
     code = (
         "import time\n"
         "t0 = time.perf_counter()\n"
-        "from swarm.maps import load_map\n"
-        "from swarm.thetastar import ThetaStar\n"
+        "from swarm.core.maps import load_map\n"
+        "from swarm.planning.thetastar import ThetaStar\n"
         "t1 = time.perf_counter()\n"
         f"grid = load_map({str(map_file)!r}, resolution=1.0)\n"
         "t2 = time.perf_counter()\n"
@@ -142,8 +142,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from swarm.maps import load_map
-    from swarm.thetastar import ThetaStar
+    from swarm.core.maps import load_map
+    from swarm.planning.thetastar import ThetaStar
 
     data = FsPath(args.data)
     if not data.is_dir():

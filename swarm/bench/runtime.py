@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.errors import EXIT_OK, InputError
+from swarm.core.errors import EXIT_OK, InputError
 
 __all__ = ["main", "register", "run_one"]
 
@@ -103,7 +103,7 @@ def _slots(n: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
 def _observe(transport: Any, states: Any, cmds: Any, until: float) -> list[float]:
     """Latencies [s]: arrival of each command minus arrival of the state tick it answers,
     until the monotonic time ``until``."""
-    from swarm import messages as m
+    from swarm.wire import messages as m
 
     seen: dict[int, float] = {}
     out: list[float] = []
@@ -140,8 +140,8 @@ def run_one(
     n: int, *, rate: float, seconds: float, warmup: float, topology: str = "peer"
 ) -> dict[str, Any]:
     """One measurement with ``n`` agent processes; returns the result row."""
-    from swarm import messages as m
-    from swarm.zenoh_transport import ZenohOptions, open_transport
+    from swarm.transport.zenoh import ZenohOptions, open_transport
+    from swarm.wire import messages as m
 
     if n > 50:
         raise InputError("at most 50 agents fit the rows of the open map", field="--agents")

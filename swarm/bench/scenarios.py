@@ -1,8 +1,8 @@
 """``swarm bench scenarios``: every scenario x controller x seed through the real runtime.
 
 Each run goes through the real :class:`~world.process.WorldProcess` and
-:class:`~swarm.agent.AgentProcess` (``--transport inproc``: :func:`swarm.inproc.run_inproc`, in
-this process; ``--transport zenoh``: :func:`swarm.launcher.launch`, one OS process per agent),
+:class:`~swarm.agent.process.AgentProcess` (``--transport inproc``: :func:`swarm.runtime.inproc.run_inproc`, in
+this process; ``--transport zenoh``: :func:`swarm.runtime.launcher.launch`, one OS process per agent),
 exactly as ``swarm run`` does.
 
 Seeds. The runtime itself is deterministic in lockstep and nothing in it varies with
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.errors import EXIT_OK, InputError
+from swarm.core.errors import EXIT_OK, InputError
 
 __all__ = [
     "DEADLOCK_PROGRESS",
@@ -114,12 +114,12 @@ def register(subparsers: Any) -> None:
 
 # ----------------------------------------------------------------------------- scenario
 def perturbed_scenario(scenario: Any, seed: int, controller: str) -> Any:
-    """``scenario`` (a :class:`~swarm.scenario.Scenario`) with seeded starts and ``controller``.
+    """``scenario`` (a :class:`~swarm.scenario.loader.Scenario`) with seeded starts and ``controller``.
 
     Starts move by at most :data:`START_JITTER` (module docstring); the scenario's controller
     parameters are kept when it names the same controller; ORCA gets ``seed``.
     """
-    from swarm.scenario import ControllerSpec, scenario_with
+    from swarm.scenario.loader import ControllerSpec, scenario_with
 
     grid = scenario.load_grid()
     rng = np.random.default_rng(seed)
@@ -172,7 +172,7 @@ def _progress(points: FloatArray, waypoints: FloatArray) -> FloatArray:
 
 
 def deadlocked_agents(record: Any, window: float, progress: float = DEADLOCK_PROGRESS) -> list[str]:
-    """Ids of the agents of ``record`` (a :class:`~swarm.report.RunRecord`) whose best path
+    """Ids of the agents of ``record`` (a :class:`~swarm.results.report.RunRecord`) whose best path
     progress grew by less than ``progress`` [m] over some ``window`` [s] while they were in the
     world and had not arrived (agents made to fail are not counted)."""
     traj = np.asarray(record.trajectories, dtype=np.float64).reshape(-1, 6)
@@ -198,8 +198,8 @@ def deadlocked_agents(record: Any, window: float, progress: float = DEADLOCK_PRO
 
 
 def run_metrics(record: Any, deadlock_time: float) -> dict[str, Any]:
-    """The bench's metrics of one finished run (a :class:`~swarm.report.RunRecord`)."""
-    from swarm.report import report_dict
+    """The bench's metrics of one finished run (a :class:`~swarm.results.report.RunRecord`)."""
+    from swarm.results.report import report_dict
 
     rep = report_dict(record)
     expected = [a for a in rep["agents"] if a["status"] != "failed"]
@@ -235,18 +235,18 @@ def run_one(
     path: str, controller: str, seed: int, transport: str, out: str | None
 ) -> tuple[Any, Any]:
     """One run of the scenario file ``path``: returns ``(record, scenario)``, the
-    :class:`~swarm.report.RunRecord` and the perturbed scenario it ran."""
-    from swarm.report import annotate_from_scenario
-    from swarm.scenario import load_scenario
+    :class:`~swarm.results.report.RunRecord` and the perturbed scenario it ran."""
+    from swarm.results.report import annotate_from_scenario
+    from swarm.scenario.loader import load_scenario
 
     sc = perturbed_scenario(load_scenario(path), seed, controller)
     if transport == "inproc":
-        from swarm.inproc import run_inproc
+        from swarm.runtime.inproc import run_inproc
 
         record = run_inproc(sc, seed=seed)
         annotate_from_scenario(record, sc)
         return record, sc
-    from swarm.launcher import LaunchOptions, launch, load_record
+    from swarm.runtime.launcher import LaunchOptions, launch, load_record
 
     folder = Path(out or f"runs/bench-scenarios/zenoh/{Path(path).stem}-{controller}-{seed}")
     launch(sc, LaunchOptions(out=folder, seed=seed, progress=False))
@@ -263,7 +263,7 @@ def _job(args: tuple[str, str, int, str, str | None, float, bool]) -> dict[str, 
     if keep:
         row["_record"] = record
         if out is not None:
-            from swarm.report import write_run_folder
+            from swarm.results.report import write_run_folder
 
             folder = Path(out).parent.parent / "runs" / f"{Path(path).stem}-{controller}-s{seed}"
             write_run_folder(folder, record, sc.load_grid(), plot=False)
@@ -339,8 +339,8 @@ def _progress_line(row: Mapping[str, Any], on: bool) -> None:
 def _plots(
     rows: Sequence[Mapping[str, Any]], files: Sequence[str], ctrls: Sequence[str], out: Path
 ) -> None:
-    from swarm.plotting import save_side_by_side
-    from swarm.scenario import load_scenario
+    from swarm.results.plotting import save_side_by_side
+    from swarm.scenario.loader import load_scenario
 
     out.mkdir(parents=True, exist_ok=True)
     for f in files:
@@ -480,7 +480,7 @@ def _seeds(args: argparse.Namespace, controllers: Sequence[str]) -> dict[str, in
 def _replot(runs: list[dict[str, Any]], ctrls: Sequence[str], out: Path) -> None:
     """The per-scenario figures from the seed-0 run folders; a seed-0 run without a folder is
     run again (inproc, deterministic) and must give the same metrics as the stored one."""
-    from swarm.launcher import load_record
+    from swarm.runtime.launcher import load_record
 
     files = list(dict.fromkeys(r["file"] for r in runs))
     for f in files:
@@ -549,7 +549,7 @@ def combine(
 
 def main(args: argparse.Namespace) -> int:
     """``swarm bench scenarios``."""
-    from swarm.controllers import available_controllers
+    from swarm.control.controllers import available_controllers
 
     if args.combine:
         combine(args.combine, Path(args.out), args.markdown, plots=not args.no_plots)

@@ -1,0 +1,574 @@
+"""One agent: asks the world for a body, plans with Theta*, then drives with its controller.
+
+:class:`AgentProcess` is a non-blocking state machine; :meth:`AgentProcess.poll` returns
+``None`` while the agent runs and its exit status once it is done (``EXIT_OK`` arrived,
+``EXIT_NOT_ARRIVED`` otherwise, with :attr:`AgentProcess.reason`). :func:`run_agent` is the
+driver of a real process; :mod:`swarm.runtime.inproc` drives many of them in one process.
+
+Life of an agent:
+
+1. spawn query ``swarm/<w>/spawn`` (retried until ``connect_timeout`` when nobody answers;
+   refused -> exit 3 with the reason),
+2. liveliness token ``@swarm/<w>/alive/<id>``, map query ``swarm/<w>/map``,
+3. Theta* on the map inflated by its radius (no path -> tells the world, exit 3), publishes its
+   :class:`~swarm.wire.messages.Plan`,
+4. on every new :class:`~swarm.wire.messages.State` tick: own state + the neighbours within
+   ``neighbour_radius`` -> controller -> :class:`~swarm.wire.messages.Command` for that tick,
+5. arrival (the controller's test) -> ``arrived`` command; exits 0 once the world confirmed it.
+
+Faults (``docs/runtime.md``): in realtime the agent knows each state's age from its wall stamp
+and predicts itself (from the commands it sent) and its peers (by their velocities) to "now",
+growing the peers' radii with the age. It exits 3 "declared lost" when the world says so (a
+frozen process that resumed too late). The world is gone when its liveliness token disappears
+(at once: zenoh keeps the token alive from its own threads, so a world stalled by a loaded CPU
+keeps it; a killed world's goes in milliseconds, a frozen or cut-off one's after the 2 s lease)
+or, as a fallback, when no state came for ``world_timeout`` [s, wall] (10 s: a world under load
+or holding its lockstep clock can be silent for seconds). The agent then stops, waits with a
+bounded back-off for a world of the same name, re-spawns at its last known position and goes
+on; exit 3 "world gone" after ``world_gone_timeout``; an ``ended`` event (the run is over) makes
+it exit 3 at once.
+
+The agent imports only what it drives with (zenoh, numpy, the numba planner and controllers):
+not the world package (pymunk), the map readers (PIL) or any plotting or table library.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm.core.errors import EXIT_NOT_ARRIVED, EXIT_OK
+from swarm.transport.base import PendingQuery, Transport
+from swarm.wire import messages as m
+
+if TYPE_CHECKING:
+    pass
+
+__all__ = ["AgentConfig", "AgentProcess", "predict_own", "run_agent"]
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """One agent. Positions [m, world frame]; ``radius`` [m]; ``max_speed`` [m/s];
+    ``controller`` empty = the world's (scenario's) choice, else this one; timeouts [s, wall].
+
+    Fault handling (see ``docs/runtime.md``): ``compensation`` predicts the agent itself and its
+    peers forward by the age of their data and grows the peers' radii with that age (realtime
+    only: in lockstep the world waits, data is never stale); ``stop_age`` [s, simulated]: data
+    older than this makes the agent command zero; ``peer_timeout`` [s]: a peer not heard from
+    for this long is dropped; ``max_accel`` [m/s^2] bounds how far a peer can deviate from its
+    prediction (radius growth ``max_accel * age^2 / 2``, at most ``uncertainty_cap`` [m]).
+    ``world_timeout``: no state for this long means the world is gone even though its token is
+    still there (the token vanishing means it at once); the agent then waits for a world of the
+    same name, re-spawns at its last known position, and gives up after ``world_gone_timeout``
+    (exit 3 "world gone").
+    """
+
+    id: str
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    radius: float = 0.3
+    max_speed: float = 1.0
+    controller: str = ""
+    params: dict[str, float] = field(default_factory=dict)
+    world: str = m.DEFAULT_WORLD
+    pid: int | None = None
+    connect_timeout: float = 30.0
+    spawn_timeout: float = 90.0
+    world_timeout: float = 10.0
+    world_gone_timeout: float = 30.0
+    ack_timeout: float = 3.0
+    compensation: bool = True
+    stop_age: float = 1.0
+    peer_timeout: float = 3.0
+    max_accel: float = 3.0
+    uncertainty_cap: float = 1.0
+
+
+@dataclass
+class _Peer:
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    radius: float
+    time: float  # [s, simulated] the data describes
+
+
+def predict_own(
+    position: NDArray[np.float64],
+    velocity: NDArray[np.float64],
+    t0: float,
+    t1: float,
+    commands: list[tuple[float, NDArray[np.float64]]],
+    max_accel: float,
+    step: float = 0.01,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where a body measured at ``position`` / ``velocity`` [m, m/s, world frame] at simulated
+    time ``t0`` [s] is at ``t1``, given the ``commands`` it was sent (``(time [s], velocity
+    (2,))``, oldest first): its velocity moves toward the command in force with at most
+    ``max_accel`` [m/s^2] (the world's actuator model), integrated with ``step`` [s]."""
+    p = np.array(position, dtype=np.float64)
+    v = np.array(velocity, dtype=np.float64)
+    if not t1 > t0:
+        return p, v
+    times = [c[0] for c in commands]
+    t = t0
+    while t < t1 - 1e-12:
+        h = min(step, t1 - t)
+        k = bisect.bisect_right(times, t + 1e-12) - 1
+        if k >= 0:
+            dv = commands[k][1] - v
+            n = float(np.hypot(dv[0], dv[1]))
+            lim = max_accel * h
+            v_new = v + (dv if n <= lim else dv * (lim / n))
+        else:
+            v_new = v
+        p = p + 0.5 * (v + v_new) * h
+        v = v_new
+        t += h
+    return p, v
+
+
+class AgentProcess:
+    """The agent's side of the runtime (see the module docstring)."""
+
+    def __init__(
+        self,
+        config: AgentConfig,
+        transport: Transport,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        wall: Callable[[], float] = time.time,
+    ) -> None:
+        self.config = config
+        self.transport = transport
+        self.clock = clock
+        self.wall = wall
+        w = config.world
+        self.reason = ""
+        self.exit_code: int | None = None
+        self.drops = m.DropCounter(f"agent {config.id}")
+        self.ticks_answered = 0
+        self.respawns = 0
+        self.ages: list[float] = []  # [s] age of the state each command was computed from
+        self._state_sub = transport.subscribe(m.state_key(w), capacity=4)
+        self._events = transport.subscribe(m.events_key(w), capacity=256)
+        self._world_alive = transport.subscribe_liveliness(m.world_alive_key(w), history=True)
+        self._phase = "spawn"
+        self._started = clock()
+        self._start = config.start
+        self._query: PendingQuery | None = None
+        self._reply: m.SpawnReply | None = None
+        self._token: Any = None
+        self._controller: Any = None
+        self._last_tick = -1
+        self._last_state_wall = clock()
+        self._ack_since = 0.0
+        self._acked = False
+        self._final_code = EXIT_OK
+        self._retry_at = -math.inf
+        self._retry_delay = 0.2
+        self._world_up = False
+        self._orphan_since = 0.0
+        self._backoff = 0.2
+        self._last_position: tuple[float, float] | None = None
+        self._peers: dict[str, _Peer] = {}
+        self._sent: list[tuple[float, NDArray[np.float64]]] = []
+
+    # ------------------------------------------------------------------ main step
+    def poll(self) -> int | None:
+        """Advance as far as possible without blocking; the exit status once done."""
+        if self.exit_code is not None:
+            return self.exit_code
+        now = self.clock()
+        self._read_events()
+        if self.exit_code is not None:
+            return self.exit_code
+        for change in self._world_alive.drain():
+            self._world_up = change.alive
+            if not change.alive and self._phase in ("map", "run"):
+                self._orphan(now, "its liveliness token vanished")
+            elif not change.alive and self._phase == "ack":
+                return self._exit(self._final_code, self.reason)
+        phase = self._phase
+        if phase == "spawn":
+            self._poll_spawn(now)
+        elif phase == "map":
+            self._poll_map(now)
+        elif phase == "run":
+            self._poll_run(now)
+        elif phase == "ack":
+            self._poll_ack(now)
+        elif phase == "orphan":
+            self._poll_orphan(now)
+        return self.exit_code
+
+    def next_wakeup(self) -> float:
+        """Wall seconds the driver may sleep (it also wakes when something arrives)."""
+        phase = self._phase
+        if phase == "spawn":
+            if self._query is not None:
+                return 0.02
+            return max(0.0, min(2.0, self._retry_at - self.clock()))
+        if phase in ("map", "ack"):
+            return 0.02
+        if phase == "orphan":
+            return self._backoff
+        return 0.5
+
+    def _exit(self, code: int, reason: str = "") -> int:
+        self.exit_code = code
+        self.reason = reason
+        return code
+
+    def _read_events(self) -> None:
+        c = self.config
+        for item in self._events.drain():
+            try:
+                ev = m.decode(item.payload)
+            except m.MessageError as exc:
+                self.drops.drop(exc, item.key)
+                continue
+            if not isinstance(ev, m.Event) or self._phase == "spawn":
+                continue
+            if ev.kind == "ended":
+                if self._phase == "ack":
+                    self._exit(self._final_code, self.reason)
+                else:
+                    self._exit(EXIT_NOT_ARRIVED, f"the run ended ({ev.detail}) before arrival")
+                return
+            if ev.agent != c.id:
+                continue
+            want = "arrived" if self._final_code == EXIT_OK else "no_path"
+            if self._phase == "ack" and ev.kind == want:
+                self._acked = True
+            elif ev.kind in ("lost", "failed") and self._phase in ("map", "run"):
+                self._exit(EXIT_NOT_ARRIVED, f"declared lost by the world: {ev.detail}")
+                return
+
+    def _request(self) -> m.SpawnRequest:
+        c = self.config
+        return m.SpawnRequest(c.id, self._start, c.goal, c.radius, c.max_speed, c.controller,
+                              c.pid)  # fmt: skip
+
+    def _poll_spawn(self, now: float) -> None:
+        c = self.config
+        if self._query is None:
+            if now < self._retry_at:
+                return
+            self._query = self.transport.query(
+                m.spawn_key(c.world), m.encode(self._request()), c.spawn_timeout
+            )
+            return
+        replies = self._query.poll()
+        if replies is None:
+            return
+        self._query = None
+        for raw in replies:
+            try:
+                msg = m.decode(raw)
+            except m.MessageError as exc:
+                self.drops.drop(exc, m.spawn_key(c.world))
+                continue
+            if isinstance(msg, m.SpawnReply) and msg.id == c.id:
+                if not msg.accepted:
+                    if self.respawns and self._controller is not None and "already" in msg.reason:
+                        self._resume(now)  # the world never went away: it still has our body
+                        return
+                    self._exit(EXIT_NOT_ARRIVED, f"spawn refused: {msg.reason}")
+                    return
+                self._reply = msg
+                if self._token is None:
+                    self._token = self.transport.declare_token(m.alive_key(c.world, c.id))
+                self._query = self.transport.query(m.map_key(c.world), b"", c.spawn_timeout)
+                self._phase = "map"
+                return
+        if self.respawns and now - self._orphan_since > c.world_gone_timeout:
+            self._exit(EXIT_NOT_ARRIVED, f"world gone: no world {c.world!r} came back in "
+                       f"{c.world_gone_timeout:g} s")  # fmt: skip
+            return
+        if not self.respawns and now - self._started > c.connect_timeout:
+            self._exit(
+                EXIT_NOT_ARRIVED, f"world {c.world!r} not found (no answer to the spawn request)"
+            )
+            return
+        # Nobody answered yet (world not up): ask again after a bounded back-off.
+        self._retry_at = now + self._retry_delay
+        self._retry_delay = min(2.0, self._retry_delay * 1.5)
+
+    def _poll_map(self, now: float) -> None:
+        c = self.config
+        assert self._query is not None and self._reply is not None
+        replies = self._query.poll()
+        if replies is None:
+            return
+        self._query = None
+        grid_msg = None
+        for raw in replies:
+            try:
+                msg = m.decode(raw)
+            except m.MessageError as exc:
+                self.drops.drop(exc, m.map_key(c.world))
+                continue
+            if isinstance(msg, m.MapData):
+                grid_msg = msg
+        if grid_msg is None:
+            self._orphan(now, "no map")
+            return
+        from swarm.control.controllers import make_controller
+        from swarm.planning.thetastar import NoPathError, ThetaStar
+
+        grid = grid_msg.to_grid()
+        try:
+            path = ThetaStar(grid, c.radius).plan(self._start, c.goal)
+        except (NoPathError, ValueError) as exc:
+            self._send(self._last_tick, (0.0, 0.0), "no_path", f"no path: {exc}")
+            self._final(EXIT_NOT_ARRIVED, f"no path from {self._start} to {c.goal}: {exc}", now)
+            return
+        self.transport.publish(
+            m.plan_key(c.world, c.id), m.encode(m.Plan(c.id, path.waypoints, path.length))
+        )
+        name = c.controller or self._reply.controller or "dipole-flow"
+        params = (
+            dict(self._reply.params)
+            if not c.controller or c.controller == self._reply.controller
+            else {}
+        )
+        params.update(c.params)
+        self._controller = make_controller(name, path=path, grid=grid, params=params)
+        self._phase = "run"
+        self._last_state_wall = now
+        self._poll_run(now)
+
+    # ------------------------------------------------------------------ world gone
+    def _orphan(self, now: float, why: str) -> None:
+        """The world is gone: stop, and wait (bounded back-off) for it to come back."""
+        c = self.config
+        print(f"agent {c.id}: world gone ({why}); waiting up to {c.world_gone_timeout:g} s for "
+              f"a world {c.world!r} to come back", file=sys.stderr)  # fmt: skip
+        self._phase = "orphan"
+        self._orphan_since = now
+        self._backoff = 0.2
+        self._query = None
+
+    def _resume(self, now: float) -> None:
+        print(f"agent {self.config.id}: the world still has our body; going on", file=sys.stderr)
+        self._phase = "run"
+        self._last_state_wall = now
+
+    def _poll_orphan(self, now: float) -> None:
+        c = self.config
+        back = self._world_up
+        for item in self._state_sub.drain():
+            try:
+                st = m.decode(item.payload)
+            except m.MessageError as exc:
+                self.drops.drop(exc, item.key)
+                continue
+            if isinstance(st, m.State):
+                if c.id in st.ids and self._controller is not None and st.tick >= self._last_tick:
+                    self._resume(now)  # states again, with our body: only a hiccup
+                    return
+                back = True
+        if back:
+            # A restarted world has no bodies: ask again where we last were.
+            if self._last_position is not None:
+                self._start = self._last_position
+            self.respawns += 1
+            self._phase = "spawn"
+            self._retry_at = now
+            self._retry_delay = 0.2
+            self._last_tick = -1
+            self._peers.clear()
+            self._sent.clear()
+            print(f"agent {c.id}: world back; re-spawning at {self._start}", file=sys.stderr)
+            return
+        if now - self._orphan_since > c.world_gone_timeout:
+            self._exit(EXIT_NOT_ARRIVED, f"world gone: no world {c.world!r} for "
+                       f"{c.world_gone_timeout:g} s")  # fmt: skip
+            return
+        self._backoff = min(2.0, self._backoff * 2.0)
+
+    # ------------------------------------------------------------------ driving
+    def _poll_run(self, now: float) -> None:
+        c = self.config
+        latest: m.State | None = None
+        for item in self._state_sub.drain():
+            try:
+                msg = m.decode(item.payload)
+            except m.MessageError as exc:
+                self.drops.drop(exc, item.key)
+                continue
+            if isinstance(msg, m.State) and not msg.tile:
+                latest = msg if latest is None or msg.tick >= latest.tick else latest
+        if latest is None:
+            # The token is the world's presence (its DELETE arrives at once); silence alone is
+            # only a fallback, with a long timeout: a world on a loaded machine, or holding its
+            # lockstep clock, can stall for seconds. Before the first state only the token tells.
+            if self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
+                self._orphan(now, f"no state for {c.world_timeout:g} s")
+            return
+        self._last_state_wall = now
+        if latest.tick <= self._last_tick:
+            return
+        try:
+            k = latest.ids.index(c.id)
+        except ValueError:
+            return  # not in this state yet
+        self._last_tick = latest.tick
+        flags = int(latest.flags[k])
+        if flags & m.FLAG_PARKED and not flags & m.FLAG_ACTIVE:
+            self._exit(EXIT_NOT_ARRIVED, "declared lost by the world (its body is parked)")
+            return
+        self._drive(latest, k, now)
+
+    def _age(self, st: m.State) -> float:
+        """How old ``st`` is now [s, simulated]: the world's wall stamp against ours (0 in
+        lockstep, where the world waits for us, or when the clocks disagree)."""
+        assert self._reply is not None
+        if self._reply.mode != "realtime" or st.stamp <= 0:
+            return 0.0
+        wall_age = self.wall() - st.stamp
+        if not 0.0 <= wall_age < 5.0:  # clocks not synchronised: cannot tell
+            return 0.0
+        return wall_age * self._reply.realtime_factor
+
+    def _drive(self, latest: m.State, k: int, now: float) -> None:
+        c = self.config
+        from swarm.control.controllers import AgentState, Neighbours
+
+        assert self._reply is not None
+        pos = latest.positions
+        goal = np.asarray(c.goal, dtype=np.float64)
+        self._last_position = (float(pos[k, 0]), float(pos[k, 1]))
+        measured = AgentState(c.id, pos[k], latest.velocities[k], float(latest.radii[k]),
+                              c.max_speed, goal)  # fmt: skip
+        if self._controller.arrived(measured):
+            self._send(latest.tick, (0.0, 0.0), "arrived")
+            self._final(EXIT_OK, "arrived", now)
+            return
+        age = self._age(latest)
+        t_now = latest.time + age  # the agent's estimate of the world's time now
+        self.ages.append(age)
+        for i, pid in enumerate(latest.ids):
+            if i != k:
+                self._peers[pid] = _Peer(pos[i], latest.velocities[i], float(latest.radii[i]),
+                                         latest.time)  # fmt: skip
+        ids = [pid for pid, p in self._peers.items() if t_now - p.time <= c.peer_timeout]
+        self._peers = {pid: self._peers[pid] for pid in ids}
+        if ids:
+            ppos = np.array([self._peers[i].position for i in ids])
+            pvel = np.array([self._peers[i].velocity for i in ids])
+            prad = np.array([self._peers[i].radius for i in ids])
+            pages = np.maximum(t_now - np.array([self._peers[i].time for i in ids]), 0.0)
+        else:
+            ppos, pvel, prad, pages = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+        me = measured
+        if c.compensation and age > 0:
+            p_me, v_me = predict_own(pos[k], latest.velocities[k], latest.time, t_now, self._sent,
+                                     c.max_accel)  # fmt: skip
+            me = AgentState(c.id, p_me, v_me, measured.radius, c.max_speed, goal)
+            params = getattr(self._controller, "params", None)
+            if not getattr(params, "extrapolate_peers", False):
+                ppos = ppos + pvel * pages[:, None]
+            prad = prad + np.minimum(0.5 * c.max_accel * pages**2, c.uncertainty_cap)
+        d = np.hypot(ppos[:, 0] - me.position[0], ppos[:, 1] - me.position[1])
+        idx = np.flatnonzero(d <= self._reply.neighbour_radius)
+        # Without compensation the agent is blind to the age of its data (ages 0), so a
+        # controller that extrapolates by age does not compensate either.
+        shown_ages = pages[idx] if c.compensation else np.zeros(len(idx))
+        peers = Neighbours(tuple(ids[i] for i in idx), ppos[idx], pvel[idx], prad[idx],
+                           shown_ages)  # fmt: skip
+        if age > c.stop_age:
+            v = np.zeros(2)  # too old to act on: stop and wait for fresh data
+        else:
+            v = np.asarray(self._controller.command(me, peers, t_now), dtype=np.float64)
+            if v.shape != (2,) or not np.all(np.isfinite(v)):
+                v = np.zeros(2)
+        self._sent.append((t_now, v))
+        horizon = latest.time - 2.0
+        while len(self._sent) > 1 and self._sent[1][0] < horizon:
+            self._sent.pop(0)
+        self._send(latest.tick, (float(v[0]), float(v[1])), "running")
+        self.ticks_answered += 1
+
+    def _send(self, tick: int, v: tuple[float, float], status: str, reason: str = "") -> None:
+        c = self.config
+        cmd = m.Command(c.id, max(tick, 0), v, status, reason)  # type: ignore[arg-type]
+        self.transport.publish(m.cmd_key(c.world, c.id), m.encode(cmd))
+
+    def _final(self, code: int, reason: str, now: float) -> None:
+        """Wait for the world to confirm our final status before exiting."""
+        self._final_code = code
+        self.reason = reason
+        self._phase = "ack"
+        self._ack_since = now
+
+    def _poll_ack(self, now: float) -> None:
+        if self._acked or now - self._ack_since > self.config.ack_timeout:
+            self._exit(self._final_code, self.reason)
+
+    def close(self) -> None:
+        """Withdraw the token and close the transport."""
+        try:
+            if self._token is not None:
+                self._token.undeclare()
+        finally:
+            self.transport.close()
+
+
+def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: False) -> int:
+    """Drive ``agent`` until it is done; returns its exit status (reason on stderr when not
+    arrived). Sleeps in ``transport.wait`` between polls."""
+    try:
+        while True:
+            code = agent.poll()
+            if code is not None:
+                break
+            if should_stop():
+                code = agent._exit(EXIT_NOT_ARRIVED, "stopped by a signal")
+                break
+            agent.transport.wait(agent.next_wakeup())
+    finally:
+        agent.close()
+    if agent.drops.total:
+        print(f"agent {agent.config.id}: dropped {agent.drops.total} bad messages "
+              f"{agent.drops.counts}", file=sys.stderr)  # fmt: skip
+    lost = getattr(agent.transport, "lost", None)
+    if lost is not None:
+        print(
+            f"agent {agent.config.id}: impairment delivered "
+            f"{getattr(agent.transport, 'delivered', 0)}, lost {lost}",
+            file=sys.stderr,
+        )
+    if agent.ages and max(agent.ages) > 0:
+        ages = np.array(agent.ages) * 1e3
+        print(f"agent {agent.config.id}: data age median {np.median(ages):.0f} ms, "
+              f"p99 {np.percentile(ages, 99):.0f} ms", file=sys.stderr)  # fmt: skip
+    if code != EXIT_OK:
+        print(f"swarm agent {agent.config.id}: {agent.reason}", file=sys.stderr)
+    return code
+
+
+def default_pid() -> int:
+    """This process's id."""
+    return os.getpid()
+
+
+def finite_pair(text: str) -> tuple[float, float]:
+    """Parse ``"X,Y"`` [m] into two finite floats; ``ValueError`` otherwise."""
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise ValueError(f"expected X,Y, got {text!r}")
+    x, y = float(parts[0]), float(parts[1])
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"expected finite X,Y, got {text!r}")
+    return (x, y)

@@ -1,0 +1,59 @@
+"""The ``swarm`` command line: one entry point, one sub-command module each.
+
+Every sub-command lives in ``swarm/commands/<name>.py`` and provides
+``register(subparsers) -> None``, which adds its parser and sets ``func`` (a callable taking the
+parsed ``argparse.Namespace`` and returning the exit status). Heavy imports stay inside ``func``
+so that ``swarm --help`` is fast.
+
+Exit status (CONTRACT.md): 0 done, 1 internal failure, 2 bad input, 3 agent could not arrive.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from importlib import import_module
+
+from swarm.core.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, InputError
+
+COMMANDS = ("run", "demo", "world", "agent", "router", "plan", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="swarm",
+        description="Decentralised, dependable path planning for many robots (dipole flow field).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        try:
+            module = import_module(f"swarm.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"swarm.cli.{name}":
+                raise
+            continue  # command not built yet
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: 2 for a bad option, 0 for --help
+        return int(exc.code or 0)
+    try:
+        return int(args.func(args))
+    except InputError as exc:
+        print(f"swarm {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # an internal failure: say what, exit 1
+        import traceback
+
+        traceback.print_exc()
+        print(f"swarm {args.command}: internal error: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL

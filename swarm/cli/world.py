@@ -1,0 +1,119 @@
+"""``swarm world``: the world (pymunk) process alone, serving spawn requests until stopped."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+from pathlib import Path
+from typing import Any
+
+from swarm.core.errors import EXIT_OK, InputError
+
+__all__ = ["main", "register"]
+
+
+def register(subparsers: Any) -> None:
+    """Add ``swarm world`` to ``subparsers``."""
+    from swarm.transport.zenoh import add_name_argument, add_zenoh_arguments
+
+    p = subparsers.add_parser(
+        "world",
+        help="run only the world process, serving spawn requests until stopped",
+        description="Run the world: step the physics, broadcast the state, serve spawn and map "
+        "requests. With --scenario it runs that scenario's schedule and ends at its time limit "
+        "(or when every agent is done); with --map it serves until stopped (SIGINT/SIGTERM). "
+        "--out writes the run folder at the end. Note: --mode is the zenoh session mode; the "
+        "clock mode is --clock. Exit 0 when it ended or was stopped; 2 bad input, including a "
+        "router not reachable at --connect within SWARM_CONNECT_TIMEOUT (a client names a "
+        "router that is not there: the option or the environment is wrong); 1 internal error.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenario", metavar="S.toml", help="scenario file")
+    src.add_argument("--map", metavar="MAP", help="map file (.png/.pgm, ROS .yaml, MovingAI .map)")
+    p.add_argument("--resolution", type=float, default=None, help="map resolution [m/cell]")
+    add_name_argument(p)
+    p.add_argument("--out", metavar="DIR", help="write the run folder here at the end")
+    p.add_argument(
+        "--clock",
+        choices=["lockstep", "realtime"],
+        default=None,
+        help="clock mode (default: the scenario's, realtime with --map)",
+    )
+    p.add_argument("--controller", default=None, help="override the scenario's controller")
+    p.add_argument("--seed", type=int, default=0, help="seed recorded in the report (0)")
+    p.add_argument("--rate", type=float, default=20.0, help="broadcast rate with --map [Hz]")
+    p.add_argument("--dt", type=float, default=0.01, help="physics step with --map [s]")
+    p.add_argument(
+        "--max-agents",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="refuse spawn requests beyond N agents (1000)",
+    )
+    p.add_argument("--transport-label", default="zenoh", help=argparse.SUPPRESS)
+    add_zenoh_arguments(p)
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    """Serve the world of ``args`` until it ends or a signal stops it."""
+    from swarm.transport.zenoh import open_transport, zenoh_options
+    from swarm.wire import messages as m
+    from world.process import WorldConfig, WorldProcess, serve
+
+    try:
+        m.check_name("--name", args.name)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    scenario = None
+    if args.scenario:
+        from swarm.runtime.inproc import world_config
+        from swarm.scenario.loader import apply_overrides, load_scenario
+
+        scenario = apply_overrides(
+            load_scenario(args.scenario), controller=args.controller, mode=args.clock
+        )
+        config = world_config(
+            scenario, seed=args.seed, transport=args.transport_label, name=args.name
+        )
+    else:
+        from swarm.core.maps import load_map
+
+        if not (args.rate > 0 and args.dt > 0):
+            raise InputError("must be > 0", field="--rate/--dt")
+        config = WorldConfig(
+            grid=load_map(args.map, resolution=args.resolution),
+            name=args.name,
+            scenario=Path(args.map).stem,
+            dt=args.dt,
+            rate=args.rate,
+            time_limit=None,
+            mode=args.clock or "realtime",
+            controller=args.controller or "",
+            seed=args.seed,
+            end_when_done=False,
+        )
+    if args.max_agents < 0:
+        raise InputError(f"must be >= 0, got {args.max_agents}", field="--max-agents")
+    import dataclasses
+
+    config = dataclasses.replace(config, max_agents=args.max_agents)
+    stop = {"flag": False}
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    process = WorldProcess(config, open_transport(zenoh_options(args), "world"))
+    try:
+        record = serve(process, lambda: stop["flag"])
+    finally:
+        process.close()
+    if args.out:
+        from swarm.results.report import annotate_from_scenario, write_run_folder
+
+        if scenario is not None:
+            annotate_from_scenario(record, scenario)
+        write_run_folder(Path(args.out), record, config.grid)
+    return EXIT_OK

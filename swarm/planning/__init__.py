@@ -1,0 +1,1 @@
+"""Path planning: Theta* on an inflated occupancy grid (numba)."""

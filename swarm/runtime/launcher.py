@@ -1,0 +1,325 @@
+"""``swarm run``: one world process plus one OS process per agent over Zenoh on this host.
+
+The launcher picks a free TCP port on 127.0.0.1 and a unique world name, so concurrent runs
+never hear each other. It starts ``python -m swarm world`` (listening on that port, writing the
+run folder), connects its own Zenoh session to it, and then follows the world's ``schedule``
+events: ``spawn`` starts ``python -m swarm agent`` for that agent (runtime injection, honouring
+``spawn_at``), ``fail`` SIGKILLs that agent's process (``fail_at``). In lockstep the world holds
+its clock until each of these has happened, so the run stays deterministic.
+
+Every child is started in its own session and kept in :class:`Children`; whatever happens
+(end, Ctrl-C, SIGTERM, an exception in the launcher) every child still running is terminated,
+then killed, by its pid. Logs of every child go to ``DIR/logs/<name>.log``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+import numpy as np
+
+from swarm.results.report import AgentOutcome, RunRecord, load_report
+from swarm.scenario.loader import AgentSpec, Scenario
+from swarm.wire import messages as m
+
+__all__ = ["Children", "LaunchOptions", "free_port", "launch", "load_record"]
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """How to launch: ``out`` run folder, ``seed``, optional overrides already applied to the
+    scenario except ``controller`` (passed to the world), ``progress`` bar on stderr."""
+
+    out: Path
+    seed: int = 0
+    controller: str | None = None
+    progress: bool = True
+    world_start_timeout: float = 60.0
+    compensation: bool = True
+
+
+class Children:
+    """Pid bookkeeping of every child process; :meth:`end_all` ends them all by pid."""
+
+    def __init__(self) -> None:
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._logs: list[object] = []
+
+    def start(self, name: str, argv: list[str], log: Path) -> subprocess.Popen[bytes]:
+        """Start ``argv`` as child ``name`` in its own session, output to ``log``."""
+        log.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(log, "wb")  # noqa: SIM115 - closed in end_all
+        self._logs.append(fh)
+        env = dict(os.environ)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        proc = subprocess.Popen(
+            argv,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            env=env,
+        )
+        self.procs[name] = proc
+        return proc
+
+    def kill(self, name: str) -> None:
+        """SIGKILL child ``name`` (a scheduled dropout)."""
+        proc = self.procs.get(name)
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+
+    def wait_all(self, timeout: float) -> None:
+        """Wait up to ``timeout`` [s] for every child to exit by itself."""
+        deadline = time.monotonic() + timeout
+        for proc in self.procs.values():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=left)
+
+    def end_all(self, grace: float = 3.0) -> None:
+        """SIGTERM every child still running, SIGKILL those left after ``grace`` [s]."""
+        alive = [p for p in self.procs.values() if p.poll() is None]
+        for p in alive:
+            with contextlib.suppress(ProcessLookupError):
+                p.terminate()
+        deadline = time.monotonic() + grace
+        for p in alive:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for fh in self._logs:
+            fh.close()  # type: ignore[attr-defined]
+        self._logs.clear()
+
+
+def _python() -> list[str]:
+    return [sys.executable, "-m", "swarm"]
+
+
+def _agent_argv(
+    spec: AgentSpec, world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
+) -> list[str]:
+    net = scenario.network
+    extra = ["--seed", str(options.seed)]
+    if net.delay_ms or net.jitter_ms or net.loss:
+        extra += ["--net-delay", repr(net.delay_ms), "--net-jitter", repr(net.jitter_ms),
+                  "--net-loss", repr(net.loss)]  # fmt: skip
+    if not options.compensation:
+        extra.append("--no-compensation")
+    return [
+        *_python(), "agent",
+        "--id", spec.id,
+        "--start", f"{spec.start[0]!r},{spec.start[1]!r}",
+        "--goal", f"{spec.goal[0]!r},{spec.goal[1]!r}",
+        "--radius", repr(spec.radius),
+        "--max-speed", repr(spec.max_speed),
+        "--name", world,
+        "--connect", endpoint,
+        *extra,
+    ]  # fmt: skip
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
+    """Run ``scenario`` as processes; returns the loaded ``report.json`` of ``options.out``.
+
+    Raises ``RuntimeError`` when the world process fails; ``KeyboardInterrupt`` after ending
+    every child on Ctrl-C or SIGTERM.
+    """
+    from swarm.transport.zenoh import ZenohOptions, open_transport
+
+    out = options.out
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    world = f"run-{os.getpid()}-{port}"
+    logs = out / "logs"
+    children = Children()
+    specs = {a.id: a for a in scenario.agents}
+
+    def on_term(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    transport = None
+    try:
+        argv = [
+            *_python(), "world",
+            "--scenario", str(scenario.source),
+            "--name", world,
+            "--listen", endpoint,
+            "--out", str(out),
+            "--seed", str(options.seed),
+            "--clock", scenario.world.mode,
+        ]  # fmt: skip
+        if options.controller:
+            argv += ["--controller", options.controller]
+        wproc = children.start("world", argv, logs / "world.log")
+        # compile the planner and controller kernels once, here, while the world starts,
+        # instead of in every agent process at once on a cold cache
+        from swarm.runtime.warmup import warm_caches
+
+        warm_caches(options.controller or scenario.controller.name)
+        transport = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
+        events = transport.subscribe(m.events_key(world), capacity=100_000)
+        states = transport.subscribe(m.state_key(world), capacity=2)
+        alive = transport.subscribe_liveliness(m.world_alive_key(world), history=True)
+        deadline = time.monotonic() + options.world_start_timeout
+        up = False
+        while not up:
+            up = any(c.alive for c in alive.drain())
+            if wproc.poll() is not None:
+                raise RuntimeError(_world_failed(wproc.returncode, logs / "world.log"))
+            if time.monotonic() > deadline:
+                raise RuntimeError(
+                    f"the world process did not come up in "
+                    f"{options.world_start_timeout:g} s (see {logs / 'world.log'})"
+                )
+            transport.wait(0.1)
+        started: set[str] = set()
+        limit = scenario.world.time_limit
+        with _Progress(options.progress, limit, scenario.name) as bar:
+            while wproc.poll() is None:
+                for item in events.drain():
+                    try:
+                        ev = m.decode(item.payload)
+                    except m.MessageError:
+                        continue
+                    if not isinstance(ev, m.Event) or ev.kind != "schedule":
+                        continue
+                    if ev.detail == "spawn" and ev.agent in specs and ev.agent not in started:
+                        started.add(ev.agent)
+                        children.start(
+                            ev.agent,
+                            _agent_argv(specs[ev.agent], world, endpoint, scenario, options),
+                            logs / f"{ev.agent}.log",
+                        )
+                    elif ev.detail == "fail":
+                        children.kill(ev.agent)
+                latest = states.drain()
+                if latest:
+                    try:
+                        st = m.decode(latest[-1].payload)
+                        if isinstance(st, m.State):
+                            bar.update(st.time)
+                    except m.MessageError:
+                        pass
+                transport.wait(0.2)
+        if wproc.returncode != 0:
+            raise RuntimeError(_world_failed(wproc.returncode, logs / "world.log"))
+        del children.procs["world"]
+        children.wait_all(5.0)  # agents see the world's token go and exit by themselves
+        return load_report(out)
+    finally:
+        if transport is not None:
+            transport.close()
+        children.end_all()
+        signal.signal(signal.SIGTERM, old)
+
+
+def _world_failed(code: int | None, log: Path) -> str:
+    tail = ""
+    with contextlib.suppress(OSError):
+        tail = "\n".join(log.read_text(errors="replace").splitlines()[-15:])
+    return f"the world process exited with status {code}:\n{tail}"
+
+
+class _Progress:
+    """A rich progress bar of simulated time (or nothing)."""
+
+    def __init__(self, enabled: bool, limit: float, name: str) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self.limit = limit
+        self.name = name
+        self._bar: object = None
+        self._task: object = None
+
+    def __enter__(self) -> _Progress:
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            bar = Progress(
+                TextColumn("[bold]{task.description}"), BarColumn(),
+                TextColumn("{task.completed:.1f}/{task.total:.0f} s simulated"),
+                TimeElapsedColumn(), console=Console(stderr=True), transient=True,
+            )  # fmt: skip
+            bar.start()
+            self._task = bar.add_task(self.name, total=self.limit)
+            self._bar = bar
+        return self
+
+    def update(self, t: float) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, completed=min(t, self.limit))  # type: ignore[attr-defined]
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.stop()  # type: ignore[attr-defined]
+
+
+def load_record(out: Path) -> RunRecord:
+    """Rebuild a :class:`RunRecord` from a run folder (for plots after a process run)."""
+    rep = load_report(out)
+    agents = [
+        AgentOutcome(
+            id=a["id"], pid=a.get("pid"), status=a["status"], time_to_goal=a.get("time_to_goal"),
+            spawn_time=a.get("spawn_time"), path_length=a.get("path_length") or 0.0,
+            planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
+            reason=a.get("reason"),
+        )
+        for a in rep["agents"]
+    ]  # fmt: skip
+    ids: list[str] = []
+    rows: list[list[float]] = []
+    csv = (Path(out) / "trajectories.csv").read_text().splitlines()[1:]
+    index: dict[str, int] = {}
+    for line in csv:
+        t, agent_id, x, y, vx, vy = line.split(",")
+        if agent_id not in index:
+            index[agent_id] = len(ids)
+            ids.append(agent_id)
+        rows.append([float(t), index[agent_id], float(x), float(y), float(vx), float(vy)])
+    extra = dict(rep.get("extra") or {})
+    paths = {k: np.asarray(v, dtype=np.float64) for k, v in
+             dict(extra.get("planned_paths") or {}).items()}  # fmt: skip
+    col = rep.get("collisions") or {}
+    return RunRecord(
+        scenario=rep["scenario"], controller=rep["controller"], transport=rep["transport"],
+        seed=rep["seed"], mode=rep.get("mode", ""), sim_time=rep["sim_time"],
+        wall_time=rep["wall_time"], agents=agents,
+        collisions_agent_agent=col.get("agent_agent", 0),
+        collisions_agent_obstacle=col.get("agent_obstacle", 0),
+        min_separation=rep["min_separation"] if rep["min_separation"] is not None else np.inf,
+        trajectories=np.array(rows) if rows else np.zeros((0, 6)), agent_ids=ids,
+        planned_paths=paths, extra=extra,
+    )  # fmt: skip
+
+
+def dump_json(path: Path, data: object) -> None:
+    """Write ``data`` as indented JSON."""
+    path.write_text(json.dumps(data, indent=2) + "\n")

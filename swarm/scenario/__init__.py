@@ -1,0 +1,1 @@
+"""Scenario files: the spec types, the validating TOML loader, group generators and overrides."""

@@ -1,0 +1,1 @@
+"""Transports: the interface, an in-memory bus, the injected-impairment wrapper and Zenoh."""

@@ -1,0 +1,536 @@
+"""The Zenoh transport and the shared Zenoh options of every command that talks.
+
+Design (measured facts in the project's Zenoh notes):
+
+* Every subscription, liveliness subscription and queryable is a ``RingChannel``: the Zenoh
+  network thread only pushes into it and never waits for Python or the GIL. One small *pump*
+  thread per channel blocks in ``recv()`` (which releases the GIL), moves the raw bytes into the
+  owner's bounded ring (:class:`swarm.transport.base.Subscription`) and rings a doorbell;
+  :meth:`ZenohTransport.wait` sleeps on that doorbell with a timeout. So the owner's main loop
+  neither spins nor blocks forever, and no user code runs on Zenoh's threads. Closing the
+  session ends every ``recv()`` with an error, which ends the pumps.
+* Replies to ``get`` use a small ``FifoChannel`` (a ``RingChannel`` is deleted with its
+  pending replies when the query finishes).
+* Multicast scouting off, gossip off, explicit endpoints; ``transport/link/tx/lease`` 2000 ms so
+  that a frozen or cut-off peer's liveliness token disappears in about 2 s.
+* Publishers use congestion control BLOCK: lockstep runs must not lose a command silently.
+
+Topologies (``docs/deploy.md``):
+
+* one host, no router: the world listens on ``tcp/127.0.0.1:7447`` (peer), agents connect to it;
+* through a router (``swarm router``, any number of hosts): world and agents run in *client*
+  mode and connect to the router. Since zenoh 1.9 a router does not relay between two peers
+  that are not directly connected, so behind a router everyone must be a client (or a router).
+
+A client waits for its router up to ``give_up`` seconds (the agent's ``--connect-timeout``, or
+``SWARM_CONNECT_TIMEOUT``; default 30 s), retrying every 0.25-1 s, then gives up:
+:func:`open_transport` raises :class:`RouterUnreachable` (an :class:`InputError` naming
+``--connect``). ``swarm agent`` turns it into exit 3 ("could not arrive"); every other command
+exits 2 with the endpoint it tried, like any other option that names nothing usable.
+
+Every environment variable the commands read is listed in :data:`ENV_VARS`; options given on
+the command line win over the environment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import zenoh
+
+from swarm.core.errors import InputError
+from swarm.transport.base import (
+    IncomingQuery,
+    LivelinessChange,
+    LivelinessSubscription,
+    PendingQuery,
+    Queryable,
+    Received,
+    Subscription,
+    Token,
+    Transport,
+)
+
+__all__ = [
+    "DEFAULT_ENDPOINT",
+    "DEFAULT_GIVE_UP",
+    "DEFAULT_ROUTER_ENDPOINT",
+    "DEFAULT_WORLD_NAME",
+    "ENV_VARS",
+    "LEASE_MS",
+    "ZENOH_PORT",
+    "RouterUnreachable",
+    "ZenohOptions",
+    "ZenohTransport",
+    "add_name_argument",
+    "add_zenoh_arguments",
+    "open_session",
+    "open_transport",
+    "zenoh_config",
+    "zenoh_options",
+]
+
+ZENOH_PORT = 7447
+DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{ZENOH_PORT}"
+DEFAULT_ROUTER_ENDPOINT = f"tcp/0.0.0.0:{ZENOH_PORT}"
+LEASE_MS = 2000
+DEFAULT_GIVE_UP = 30.0
+Role = Literal["world", "agent", "router"]
+MODES = ("peer", "client", "router")
+
+ENV_VARS: dict[str, str] = {
+    "SWARM_CONNECT": "endpoints to connect to, comma-separated (--connect)",
+    "SWARM_LISTEN": "endpoints to listen on, comma-separated (--listen)",
+    "SWARM_MODE": "zenoh session mode: peer, client or router (--mode)",
+    "SWARM_ZENOH_CONFIG": "zenoh JSON5 configuration file used as the base (--zenoh-config)",
+    "SWARM_NAME": "world name of `swarm world` and `swarm agent` (--name; default: default)",
+    "SWARM_CONNECT_TIMEOUT": "seconds a client waits for its router before giving up (30)",
+    "SWARM_TLS_CA": "PEM file of the CA that signed the router's certificate (--tls-ca)",
+    "SWARM_TLS_CERT": "PEM certificate this session presents (--tls-cert)",
+    "SWARM_TLS_KEY": "PEM private key of --tls-cert (--tls-key)",
+    "SWARM_USER": "user name for zenoh user/password authentication",
+    "SWARM_PASSWORD": "password for zenoh user/password authentication",
+    "SWARM_AUTH_DICTIONARY": "router: file of user:password lines it accepts (--auth-dictionary)",
+}
+"""Every environment variable of the shared Zenoh options and of the world name, with what it
+sets (the scenario slot's are in :data:`swarm.runtime.slots.ENV_VARS`)."""
+
+DEFAULT_WORLD_NAME = "default"
+
+
+def add_name_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--name NAME`` (the world name that namespaces every key) to ``parser``; its
+    default is ``SWARM_NAME`` from the environment, else ``default``."""
+    parser.add_argument(
+        "--name",
+        default=os.environ.get("SWARM_NAME") or DEFAULT_WORLD_NAME,
+        help=f"world name (default: {DEFAULT_WORLD_NAME}); env SWARM_NAME",
+    )
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """Where and how a session talks.
+
+    Empty ``listen``/``connect`` mean the role's default; ``mode`` ``None`` means peer (or the
+    config file's mode); ``config_file`` (JSON5) is the base configuration when given.
+    ``give_up`` [s, wall]: how long a client waits for its router. TLS files are PEM paths;
+    ``user``/``password`` enable zenoh's user/password authentication, ``auth_dictionary``
+    (``user:password`` lines) is what a router accepts."""
+
+    mode: str | None = None
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    give_up: float = DEFAULT_GIVE_UP
+    tls_ca: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
+    user: str | None = None
+    password: str | None = None
+    auth_dictionary: str | None = None
+
+
+def add_zenoh_arguments(
+    parser: argparse.ArgumentParser, *, mode_flag: str | None = "--mode"
+) -> None:
+    """Add the shared Zenoh options to ``parser``: ``--connect``, ``--listen``, ``--mode``
+    (left out when ``mode_flag`` is ``None``), ``--zenoh-config``, ``--tls-ca``,
+    ``--tls-cert``, ``--tls-key``. Each falls back to its variable of :data:`ENV_VARS` (read
+    by :func:`zenoh_options`)."""
+    g = parser.add_argument_group(
+        "zenoh options (environment: SWARM_CONNECT, SWARM_LISTEN, SWARM_MODE, ...)"
+    )
+    g.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to connect to, repeatable (default: {DEFAULT_ENDPOINT} for agents "
+        "and clients); env SWARM_CONNECT (comma-separated)",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT} for a peer "
+        f"world, {DEFAULT_ROUTER_ENDPOINT} for a router); env SWARM_LISTEN",
+    )
+    if mode_flag is not None:
+        g.add_argument(
+            mode_flag,
+            dest="zenoh_mode",
+            choices=list(MODES),
+            default=None,
+            help="zenoh session mode (default peer; use client behind a `swarm router`); "
+            "env SWARM_MODE",
+        )
+    g.add_argument(
+        "--zenoh-config", metavar="FILE", help="zenoh JSON5 configuration file; env "
+        "SWARM_ZENOH_CONFIG",
+    )  # fmt: skip
+    g.add_argument("--tls-ca", metavar="PEM", help="CA certificate for tls/ endpoints")
+    g.add_argument("--tls-cert", metavar="PEM", help="certificate for tls/ endpoints")
+    g.add_argument("--tls-key", metavar="PEM", help="private key of --tls-cert")
+
+
+def _split(value: str | None) -> tuple[str, ...]:
+    return tuple(p.strip() for p in (value or "").split(",") if p.strip())
+
+
+def _file(value: str | None, field: str) -> str | None:
+    if value and not os.path.isfile(value):
+        raise InputError("no such file", file=value, field=field, fix="give an existing file")
+    return value or None
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
+    """The options of :func:`add_zenoh_arguments`, completed from the environment.
+
+    The client's give-up time is the command's ``--connect-timeout`` when it has one, else
+    ``SWARM_CONNECT_TIMEOUT``, else :data:`DEFAULT_GIVE_UP`."""
+    env = os.environ
+    mode = getattr(args, "zenoh_mode", None) or env.get("SWARM_MODE") or None
+    if mode is not None and mode not in MODES:
+        raise InputError(
+            f"unknown zenoh mode {mode!r}", field="SWARM_MODE", fix="use peer, client or router"
+        )
+    connect = tuple(args.connect or ()) or _split(env.get("SWARM_CONNECT"))
+    listen = tuple(args.listen or ()) or _split(env.get("SWARM_LISTEN"))
+    cfg = _file(args.zenoh_config or env.get("SWARM_ZENOH_CONFIG"), "--zenoh-config")
+    give_up = getattr(args, "connect_timeout", None)
+    if give_up is None:
+        raw = env.get("SWARM_CONNECT_TIMEOUT")
+        try:
+            give_up = float(raw) if raw else DEFAULT_GIVE_UP
+        except ValueError:
+            raise InputError(
+                f"not a number: {raw!r}", field="SWARM_CONNECT_TIMEOUT", fix="seconds, e.g. 30"
+            ) from None
+    if not give_up > 0:
+        raise InputError("must be > 0", field="--connect-timeout/SWARM_CONNECT_TIMEOUT")
+    user, password = env.get("SWARM_USER") or None, env.get("SWARM_PASSWORD") or None
+    if (user is None) != (password is None):
+        raise InputError(
+            "user/password authentication needs both",
+            field="SWARM_USER/SWARM_PASSWORD",
+            fix="set both or neither",
+        )
+    return ZenohOptions(
+        mode=mode,
+        connect=connect,
+        listen=listen,
+        config_file=cfg,
+        give_up=float(give_up),
+        tls_ca=_file(getattr(args, "tls_ca", None) or env.get("SWARM_TLS_CA"), "--tls-ca"),
+        tls_cert=_file(getattr(args, "tls_cert", None) or env.get("SWARM_TLS_CERT"), "--tls-cert"),
+        tls_key=_file(getattr(args, "tls_key", None) or env.get("SWARM_TLS_KEY"), "--tls-key"),
+        user=user,
+        password=password,
+        auth_dictionary=_file(
+            getattr(args, "auth_dictionary", None) or env.get("SWARM_AUTH_DICTIONARY"),
+            "--auth-dictionary",
+        ),
+    )
+
+
+def _mode(options: ZenohOptions, role: Role, conf: zenoh.Config | None) -> str:
+    if options.mode is not None:
+        return options.mode
+    if role == "router":
+        return "router"
+    if conf is not None:
+        with contextlib.suppress(Exception):
+            found = json.loads(conf.get_json("mode"))
+            if found in MODES:
+                return str(found)
+    return "peer"
+
+
+def zenoh_config(options: ZenohOptions, role: Role) -> zenoh.Config:
+    """A Zenoh configuration for ``role`` from ``options`` (see the module docstring).
+
+    Without a config file: multicast and gossip scouting off, lease :data:`LEASE_MS`, default
+    endpoints per role and mode. A config file is the base; options given override it."""
+    if options.config_file:
+        try:
+            conf = zenoh.Config.from_file(options.config_file)
+        except Exception as exc:
+            raise InputError(f"not a valid zenoh config: {exc}", file=options.config_file) from None
+        mode = _mode(options, role, conf)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "false")
+        conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+        mode = _mode(options, role, None)
+    conf.insert_json5("mode", json.dumps(mode))
+    listen = list(options.listen)
+    connect = list(options.connect)
+    if not options.config_file and not listen and not connect:
+        if mode == "router":
+            listen = [DEFAULT_ROUTER_ENDPOINT]
+        elif role == "world" and mode == "peer":
+            listen = [DEFAULT_ENDPOINT]
+        else:
+            connect = [DEFAULT_ENDPOINT]
+    if mode == "client":
+        listen = []  # a client does not accept sessions
+    if listen or not options.config_file:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect or not options.config_file:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+    if mode == "client":
+        # Wait for the router (started later, restarting) up to our own give-up time.
+        conf.insert_json5("connect/timeout_ms", str(round(options.give_up * 1000)))
+        conf.insert_json5("connect/exit_on_failure", "true")
+        conf.insert_json5(
+            "connect/retry",
+            "{period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2}",
+        )
+    # The CA verifies the other side; a listening session presents its certificate; a client
+    # presents one only when given (mutual TLS).
+    tls: dict[str, str | None] = {"root_ca_certificate": options.tls_ca}
+    if listen or mode == "router":
+        tls |= {"listen_certificate": options.tls_cert, "listen_private_key": options.tls_key}
+    else:
+        tls |= {"connect_certificate": options.tls_cert, "connect_private_key": options.tls_key}
+    for key, value in tls.items():
+        if value:
+            conf.insert_json5(f"transport/link/tls/{key}", json.dumps(os.path.abspath(value)))
+    if options.user and options.password:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(options.user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(options.password))
+    if options.auth_dictionary:
+        conf.insert_json5(
+            "transport/auth/usrpwd/dictionary_file",
+            json.dumps(os.path.abspath(options.auth_dictionary)),
+        )
+    return conf
+
+
+class _ZenohQuery(IncomingQuery):
+    def __init__(self, query: Any) -> None:
+        self._query = query
+        self.key = str(query.key_expr)
+        self.payload = query.payload.to_bytes() if query.payload is not None else b""
+
+    def reply(self, payload: bytes) -> None:
+        try:
+            self._query.reply(self.key, payload)
+        finally:
+            self._query.drop()
+
+    def reply_error(self, message: str) -> None:
+        try:
+            self._query.reply_err(message.encode())
+        finally:
+            self._query.drop()
+
+
+class _ZenohPending(PendingQuery):
+    def __init__(self, handler: Any) -> None:
+        self._handler = handler
+        self._replies: list[bytes] = []
+        self._done = False
+
+    def poll(self) -> list[bytes] | None:
+        if self._done:
+            return list(self._replies)
+        while True:
+            try:
+                reply = self._handler.try_recv()
+            except zenoh.ZError:  # channel closed: all replies in (or timed out)
+                self._done = True
+                return list(self._replies)
+            if reply is None:
+                return None
+            if reply.ok is not None:
+                self._replies.append(reply.ok.payload.to_bytes())
+
+
+class _ZenohToken(Token):
+    def __init__(self, token: Any) -> None:
+        self._token: Any = token
+
+    def undeclare(self) -> None:
+        if self._token is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self._token.undeclare()
+            self._token = None
+
+
+class ZenohTransport(Transport):
+    """A :class:`Transport` over one Zenoh session (see the module docstring)."""
+
+    def __init__(self, config: zenoh.Config, *, ring: int = 256) -> None:
+        self._session = zenoh.open(config)
+        self._ring = ring
+        self._doorbell = threading.Event()
+        self._publishers: dict[str, Any] = {}
+        self._threads: list[threading.Thread] = []
+        self._tokens: list[_ZenohToken] = []
+        self._closed = False
+        self._lock = threading.Lock()
+
+    # -- pumps
+    def _pump(self, handler: Any, push: Any, convert: Any) -> None:
+        def run() -> None:
+            while True:
+                try:
+                    item = handler.recv()
+                except Exception:  # the session closed: the channel is empty and closed
+                    return
+                try:
+                    push(convert(item))
+                except Exception:  # a conversion failure must not end the pump
+                    continue
+                self._doorbell.set()
+
+        th = threading.Thread(target=run, name="zenoh-pump", daemon=True)
+        th.start()
+        self._threads.append(th)
+
+    # -- Transport
+    def publish(self, key: str, payload: bytes) -> None:
+        if self._closed:
+            return
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            self._publishers[key] = pub
+        pub.put(payload)
+
+    def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
+        sub = Subscription(capacity)
+        zs = self._session.declare_subscriber(
+            key_expr, zenoh.handlers.RingChannel(max(capacity, self._ring))
+        )
+        self._pump(zs, sub.push, lambda s: Received(str(s.key_expr), s.payload.to_bytes()))
+        return sub
+
+    def serve(self, key: str, capacity: int = 1024) -> Queryable:
+        q = Queryable(capacity)
+        zq = self._session.declare_queryable(key, zenoh.handlers.RingChannel(capacity))
+        self._pump(zq, q.push, _ZenohQuery)
+        return q
+
+    def query(self, key: str, payload: bytes, timeout: float) -> PendingQuery:
+        handler = self._session.get(
+            key,
+            zenoh.handlers.FifoChannel(16),
+            payload=payload,
+            timeout=timeout,
+            target=zenoh.QueryTarget.ALL,
+        )
+        return _ZenohPending(handler)
+
+    def declare_token(self, key: str) -> Token:
+        tok = _ZenohToken(self._session.liveliness().declare_token(key))
+        self._tokens.append(tok)
+        return tok
+
+    def subscribe_liveliness(self, key_expr: str, history: bool = True) -> LivelinessSubscription:
+        sub = LivelinessSubscription()
+        zs = self._session.liveliness().declare_subscriber(
+            key_expr, zenoh.handlers.RingChannel(self._ring), history=history
+        )
+        self._pump(
+            zs,
+            sub.push,
+            lambda s: LivelinessChange(str(s.key_expr), s.kind == zenoh.SampleKind.PUT),
+        )
+        return sub
+
+    def wait(self, timeout: float) -> None:
+        self._doorbell.wait(timeout)
+        self._doorbell.clear()
+
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        for tok in self._tokens:
+            tok.undeclare()
+        try:
+            self._session.close()  # type: ignore[no-untyped-call]
+        finally:
+            for th in self._threads:
+                th.join(timeout=2.0)
+
+
+def _where(options: ZenohOptions, role: Role) -> str:
+    eps = options.connect or options.listen
+    if eps:
+        return ", ".join(eps)
+    if options.config_file:
+        return f"the endpoints of {options.config_file}"
+    return DEFAULT_ROUTER_ENDPOINT if role == "router" else DEFAULT_ENDPOINT
+
+
+def open_session(options: ZenohOptions, role: Role) -> Any:
+    """Open a bare Zenoh session for ``role`` (used by ``swarm router``); a bad endpoint or
+    an unreachable router is an :class:`InputError`."""
+    conf = zenoh_config(options, role)
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise _open_error(options, role, _mode(options, role, conf), exc) from None
+
+
+class RouterUnreachable(InputError):
+    """A client found no router at its endpoints within its give-up time."""
+
+
+def _zenoh_reason(exc: Exception) -> str:
+    """Zenoh's error text without its source location."""
+    return str(exc).split(" at /", 1)[0].strip()
+
+
+def _open_error(options: ZenohOptions, role: Role, mode: str, exc: Exception) -> InputError:
+    where = _where(options, role)
+    reason = _zenoh_reason(exc)
+    if mode == "client" and "connect" in reason.lower():
+        fix = "start `swarm router` there first, or check the address, port and firewall"
+        if any(ep.startswith("tls/") for ep in options.connect) or options.tls_ca:
+            fix += "; for tls/: the CA (--tls-ca) must have signed the router's certificate, "
+            fix += "whose names must include the host in the endpoint"
+        if options.user:
+            fix += "; check SWARM_USER/SWARM_PASSWORD against the router's dictionary"
+        return RouterUnreachable(
+            f"router not reachable at {where} within {options.give_up:g} s ({reason})",
+            field="--connect",
+            fix=fix,
+        )
+    return InputError(
+        f"cannot open a zenoh session ({reason})",
+        field="--listen/--connect",
+        fix=f"check the endpoints ({where}); is another world already listening there?",
+    )
+
+
+def open_transport(options: ZenohOptions, role: Role) -> ZenohTransport:
+    """Open a :class:`ZenohTransport` for ``role``.
+
+    Raises :class:`RouterUnreachable` when a client finds no router within ``options.give_up``
+    seconds (the caller decides what that means: ``swarm agent`` exits 3, other commands 2),
+    :class:`InputError` for any other endpoint or configuration that cannot be opened."""
+    conf = zenoh_config(options, role)
+    try:
+        return ZenohTransport(conf)
+    except zenoh.ZError as exc:
+        raise _open_error(options, role, _mode(options, role, conf), exc) from None
+
+
+def endpoints(values: Sequence[str]) -> tuple[str, ...]:
+    """Normalise a list of endpoints (strip blanks)."""
+    return tuple(v.strip() for v in values if v.strip())
