@@ -4,7 +4,7 @@
 #   docker compose up --scale agent=8        # circle8 has 8 agents: one replica per agent
 #
 # Every agent replica has the same environment; each claims a free agent of the scenario
-# ("slot") itself: `swarm agent --scenario S.toml --slot auto` (swarm/slots.py). World and agents are zenoh *clients* of the router: a
+# ("slot") itself: `swarm agent --scenario S.toml --slot auto` (swarm/agent/slots.py). World and agents are zenoh *clients* of the router: a
 # router does not relay between peers that are not directly connected (zenoh >= 1.9).
 # No multicast (Docker networks do not carry it): explicit endpoints only.
 # The run folder lands in ./runs/circle8 on the host. Multi-host: docker-compose.multihost.yml;

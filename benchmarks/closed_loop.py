@@ -40,10 +40,11 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from swarm.control.controllers import AgentState, Controller, Neighbours, make_controller  # noqa: E402
+from swarm.control.registry import make_controller
+from swarm.control.state import AgentState, Controller, Neighbours
 from swarm.core.grid import OccupancyGrid  # noqa: E402
 from swarm.planning.thetastar import NoPathError, ThetaStar  # noqa: E402
-from swarm.scenario.loader import AgentSpec  # noqa: E402
+from swarm.scenario.spec import AgentSpec
 from world.physics import World  # noqa: E402
 
 __all__ = [

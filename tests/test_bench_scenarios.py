@@ -17,7 +17,7 @@ from swarm.bench.scenarios import (
     perturbed_scenario,
     run_bench,
 )
-from swarm.results.report import AgentOutcome, RunRecord
+from swarm.results.record import AgentOutcome, RunRecord
 from swarm.scenario.loader import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

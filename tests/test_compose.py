@@ -19,10 +19,11 @@ import pytest
 import yaml
 import zenoh
 
+from swarm.agent import slots
 from swarm.cli import build_parser
-from swarm.runtime import slots
+from swarm.cli.options import ENV_VARS
 from swarm.scenario.loader import load_scenario
-from swarm.transport.zenoh import ENV_VARS, ZENOH_PORT
+from swarm.transport.zenoh import ZENOH_PORT
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE_FILES = ("docker-compose.yml", "docker-compose.multihost.yml", "docker-compose.tls.yml")

@@ -8,22 +8,19 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from kinematic import commands
 from numpy.typing import ArrayLike
 
-from swarm.control.controllers import (
-    CONTROLLERS,
-    AgentState,
-    Controller,
-    DipoleFlowController,
-    DipoleFlowParams,
-    FlowParams,
-    Neighbours,
-    PaperDipoleFlowController,
+from swarm.control.controllers.dipole_flow import DipoleFlowController
+from swarm.control.controllers.dipole_paper import PaperDipoleFlowController
+from swarm.control.params import DipoleFlowParams, FlowParams
+from swarm.control.registry import (
     available_controllers,
-    commands,
+    controller_class,
     make_controller,
     params_from_mapping,
 )
+from swarm.control.state import AgentState, Controller, Neighbours
 from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
 
@@ -283,7 +280,7 @@ def test_track_progress_flag_resists_a_doubling_back_path() -> None:
 # ------------------------------------------------------------------ registry and parameters
 def test_registry() -> None:
     assert set(NAMES) | {"orca"} <= set(available_controllers())
-    assert CONTROLLERS["dipole-flow"] is DipoleFlowController
+    assert controller_class("dipole-flow") is DipoleFlowController
     for name in NAMES:
         ctrl = make_controller(name, path=path((1, 1), (3, 1)), grid=OPEN)
         assert ctrl.name == name
@@ -312,108 +309,3 @@ def test_params_from_mapping() -> None:
         params_from_mapping("flow", {"k1": -1.0})
     with pytest.raises(InputError, match=r"controller\.beta"):
         params_from_mapping("dipole-flow-paper", {"beta": float("nan")})
-
-
-# ------------------------------------------------ compiled kernels == the numpy reference
-def _clutter(seed: int) -> OccupancyGrid:
-    """A 12 m x 8 m map at 0.2 m with random blocks (the kernels' obstacle lookups)."""
-    rng = np.random.default_rng(seed)
-    occ = np.zeros((40, 60), dtype=bool)
-    for _ in range(8):
-        x, y = rng.integers(0, 55), rng.integers(0, 35)
-        occ[y : y + rng.integers(1, 5), x : x + rng.integers(1, 5)] = True
-    return OccupancyGrid(occ, resolution=0.2, origin=(-1.0, 0.5))
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_compiled_flow_and_obstacle_field_equal_numpy(seed: int) -> None:
-    from swarm.control.fields import FlowField, ObstacleField, flow_at, obstacle_repulsion_at
-
-    rng = np.random.default_rng(seed)
-    grid = _clutter(seed)
-    wp = rng.uniform([-1, 0.5], [11, 8.5], (int(rng.integers(2, 7)), 2))
-    obs = ObstacleField(grid, 1.0, 0.02, min_distance=0.1)
-    for clamp in (False, True):
-        f = FlowField(wp, 1.5, 1.0, clamp_to_segment=clamp)
-        for q in rng.uniform([-2, 0], [12, 9], (40, 2)):
-            lo = int(rng.integers(0, f.n_segments))
-            hi = lo + int(rng.integers(1, 3))
-            fx, fy, k = flow_at(
-                f.starts, f.directions, f.lengths, 1.5, 1.0, clamp, q[0], q[1], lo, hi
-            )
-            ref = f(q, progress=lo, horizon=hi - lo)[0]
-            i, _ = f.nearest_segment(q, progress=lo, horizon=hi - lo)
-            np.testing.assert_allclose([fx, fy], ref, atol=1e-12)
-            assert k == i[0]
-            ox, oy = grid.origin
-            fr = obstacle_repulsion_at(
-                obs._stack, ox, oy, grid.resolution, q[0], q[1], 0.02, 1.0, 0.1
-            )
-            np.testing.assert_allclose(fr, obs(q)[0], atol=1e-12)
-
-
-@pytest.mark.parametrize("seed", range(8))
-def test_compiled_pair_sum_equals_the_numpy_pair_terms(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    grid = _clutter(seed)
-    flags = {
-        k: bool(rng.integers(0, 2))
-        for k in ("bounded_near_field", "no_attraction", "see_stationary", "pass_on_right")
-    }
-    wp = path((0.0, 4.0), (10.0, 4.0))
-    ctrl = make_controller("dipole-flow", path=wp, grid=grid, params=flags)
-    assert isinstance(ctrl, DipoleFlowController)
-    k = 9
-    vel = rng.uniform(-1, 1, (k, 2))
-    vel[:3] *= 0.01  # stationary peers (the passing-side rule)
-    near = Neighbours(
-        tuple(f"p{i}" for i in range(k)),
-        rng.uniform([1, 2], [7, 7], (k, 2)),
-        vel,
-        rng.uniform(0.2, 0.4, k),
-        np.zeros(k),
-    )
-    goal = np.array([9.0, 4.0])
-    me = AgentState("me", rng.uniform([2, 3], [5, 5]), rng.uniform(-1, 1, 2), 0.3, 1.0, goal)
-    heading = np.array([np.cos(seed), np.sin(seed)])
-    ref = ctrl._pair_forces(me, near, heading).sum(axis=0)
-    fast = ctrl._dipole_sum(me, near, heading) / min(1.0, me.distance_to_goal / 1.0)
-    np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=1e-10)
-
-
-@pytest.mark.parametrize("seed", range(8))
-def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
-    from swarm.control.safety import (
-        filter_velocity,
-        filter_velocity_kernel,
-        obstacle_constraints,
-        obstacle_constraints_kernel,
-    )
-
-    rng = np.random.default_rng(seed)
-    grid = _clutter(seed)
-    occ = np.ascontiguousarray(grid.occupied)
-    for _ in range(20):
-        p = rng.uniform([-1, 0.5], [11, 8.5])
-        d_ref, n_ref = obstacle_constraints(grid, p, 1.1)
-        ox, oy = grid.origin
-        d, n = obstacle_constraints_kernel(occ, ox, oy, grid.resolution, p[0], p[1], 1.1, 8)
-        np.testing.assert_allclose(d, d_ref, atol=1e-12)
-        np.testing.assert_allclose(n, n_ref, atol=1e-12)
-        k = int(rng.integers(0, 8))
-        pp = p + rng.uniform(-1.5, 1.5, (k, 2))
-        pr = rng.uniform(0.2, 0.4, k)
-        pt = rng.uniform(0.05, 0.2, k)
-        v_des = rng.uniform(-1.5, 1.5, 2)
-        v0 = rng.uniform(-1, 1, 2)
-        window = float(rng.choice([0.0, 0.15]))
-        ref = filter_velocity(
-            v_des, p, 0.3, 1.2, peer_positions=pp, peer_radii=pr, peer_periods=pt,
-            obstacle_gaps=d_ref - 0.3, obstacle_normals=n_ref, obstacle_period=0.05,
-            accel=2.5, margin=0.04, obstacle_margin=0.03, velocity=v0, window=window or None,
-        )  # fmt: skip
-        fast = filter_velocity_kernel(
-            v_des[0], v_des[1], p[0], p[1], 0.3, 1.2, pp, pr, pt, d - 0.3, n, 0.05,
-            2.5, 0.04, 0.03, 3.0, v0[0], v0[1], window,
-        )  # fmt: skip
-        np.testing.assert_allclose(fast, ref, atol=1e-9)

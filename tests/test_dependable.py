@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from swarm.control.controllers import AgentState, DipoleFlowController, Neighbours, make_controller
+from swarm.control.controllers.dipole_flow import DipoleFlowController
+from swarm.control.registry import make_controller
+from swarm.control.state import AgentState, Neighbours
 from swarm.core.grid import OccupancyGrid
 from swarm.core.maps import load_map
 

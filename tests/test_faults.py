@@ -22,6 +22,7 @@ import pytest
 from conftest import OPEN_MAP, ROOT, Procs, wait_for
 
 from swarm.transport.zenoh import ZenohOptions, ZenohTransport, open_transport
+from swarm.wire import keys
 from swarm.wire import messages as m
 
 TIMEOUT = 90
@@ -34,8 +35,8 @@ class Listener:
     def __init__(self, endpoint: str, world: str) -> None:
         self.t: ZenohTransport = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
         self.world = world
-        self._events = self.t.subscribe(m.events_key(world), capacity=10_000)
-        self._states = self.t.subscribe(m.state_key(world), capacity=4)
+        self._events = self.t.subscribe(keys.events_key(world), capacity=10_000)
+        self._states = self.t.subscribe(keys.state_key(world), capacity=4)
         self.events: list[tuple[float, m.Event]] = []  # (wall time received, event)
         self.state: m.State | None = None
 
@@ -294,7 +295,7 @@ def test_silent_agent_is_braked_then_lost_and_told_so_when_it_resumes() -> None:
     from swarm.agent.process import AgentConfig, AgentProcess
     from swarm.core.errors import EXIT_NOT_ARRIVED
     from swarm.core.maps import load_map
-    from swarm.transport.base import InProcBus
+    from swarm.transport.inproc import InProcBus
     from world.process import WorldConfig, WorldProcess
 
     t = [0.0]

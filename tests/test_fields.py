@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from swarm.control.fields import FlowField, ObstacleField, combine, dipole_force, dipole_forces
+from swarm.control.dipole_field import combine, dipole_force, dipole_forces
+from swarm.control.static_field import FlowField, ObstacleField
 from swarm.core.grid import OccupancyGrid
 
 RHO = 2.0

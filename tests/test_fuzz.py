@@ -30,6 +30,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swarm.transport.zenoh import ZenohOptions, open_transport
+from swarm.wire import keys
 from swarm.wire import messages as m
 
 TIMEOUT = 90
@@ -98,7 +99,7 @@ MUTATIONS = ["truncate", "bitflip", "random", "version", "nonfinite", "wrongtype
 
 
 def _stats(t: Any, world: str) -> m.Stats:
-    pending = t.query(m.stats_key(world), b"", 20.0)
+    pending = t.query(keys.stats_key(world), b"", 20.0)
     deadline = time.monotonic() + 30
     while (replies := pending.poll()) is None:
         if time.monotonic() > deadline:
@@ -136,7 +137,7 @@ def test_fuzz_world_and_agent_over_zenoh(tmp_path: Path, procs: Procs, port: int
                         "--listen", agent_ep)  # fmt: skip
     t = open_transport(ZenohOptions(connect=(ep, agent_ep)), "agent")
     try:
-        states = t.subscribe(m.state_key(w), capacity=2)
+        states = t.subscribe(keys.state_key(w), capacity=2)
         wait_for(lambda: any(b"a1" in s.payload for s in states.drain()), TIMEOUT,
                  "the agent's body in a state")  # fmt: skip
         sent = {"world": 0, "agent": 0}
@@ -155,18 +156,18 @@ def test_fuzz_world_and_agent_over_zenoh(tmp_path: Path, procs: Procs, port: int
                 st.sampled_from(["cmd", "plan", "control", "spawn", "map", "state", "events"])
             )
             if target in ("state", "events"):
-                key = m.state_key(w) if target == "state" else m.events_key(w)
+                key = keys.state_key(w) if target == "state" else keys.events_key(w)
                 t.publish(key, bad)
                 sent["agent"] += 1
                 return
             if target == "map":
-                assert m.decode(_query(t, m.map_key(w), bad)[0]).TAG == "map"
+                assert m.decode(_query(t, keys.map_key(w), bad)[0]).TAG == "map"
                 return
             if target == "spawn":
-                assert _query(t, m.spawn_key(w), bad) == []  # an error reply, no SpawnReply
+                assert _query(t, keys.spawn_key(w), bad) == []  # an error reply, no SpawnReply
             else:
-                key = {"cmd": m.cmd_key(w, "a1"), "plan": m.plan_key(w, "a1"),
-                       "control": m.control_key(w)}[target]  # fmt: skip
+                key = {"cmd": keys.cmd_key(w, "a1"), "plan": keys.plan_key(w, "a1"),
+                       "control": keys.control_key(w)}[target]  # fmt: skip
                 t.publish(key, bad)
             sent["world"] += 1
             want = sent["world"]
@@ -176,8 +177,8 @@ def test_fuzz_world_and_agent_over_zenoh(tmp_path: Path, procs: Procs, port: int
         fuzz()
         # Oversized, once per key family.
         huge = b"\xc4" + b"\x00" * (m.MAX_MESSAGE_BYTES + 16)
-        t.publish(m.cmd_key(w, "a1"), huge)
-        t.publish(m.state_key(w), huge)
+        t.publish(keys.cmd_key(w, "a1"), huge)
+        t.publish(keys.state_key(w), huge)
         sent["world"] += 1
         sent["agent"] += 1
         final = sent["world"]

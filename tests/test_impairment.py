@@ -16,7 +16,8 @@ import pytest
 from conftest import Procs, write_scenario
 
 from swarm.agent.process import predict_own
-from swarm.transport.base import ImpairedTransport, InProcBus, NetImpairment, impairment_rng
+from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
+from swarm.transport.inproc import InProcBus
 
 
 class _Clock:

@@ -8,6 +8,7 @@ import msgpack
 import numpy as np
 import pytest
 
+from swarm.wire import keys
 from swarm.wire import messages as m
 
 
@@ -127,13 +128,13 @@ def test_drop_counter_counts_per_reason(capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_keys_are_namespaced() -> None:
-    assert m.state_key("w1") == "swarm/w1/state"
-    assert m.cmd_key("w1", "a1") == "swarm/w1/cmd/a1"
-    assert m.alive_key("w1", "a1") == "@swarm/w1/alive/a1"
-    assert m.world_alive_key("w1") == "@swarm/w1/world"
-    assert m.state_key("w1") != m.state_key("w2")
+    assert keys.state_key("w1") == "swarm/w1/state"
+    assert keys.cmd_key("w1", "a1") == "swarm/w1/cmd/a1"
+    assert keys.alive_key("w1", "a1") == "@swarm/w1/alive/a1"
+    assert keys.world_alive_key("w1") == "@swarm/w1/world"
+    assert keys.state_key("w1") != keys.state_key("w2")
     with pytest.raises(ValueError, match="not valid"):
-        m.check_name("agent id", "a/b")
+        keys.check_name("agent id", "a/b")
 
 
 def test_map_data_carries_a_grid_exactly() -> None:

@@ -1,8 +1,8 @@
 """Multi-host deployment, emulated: one network namespace per host, joined by a bridge.
 
 Hosts: ``router`` (``swarm router``), ``world`` (``swarm world``, client of the router) and two
-agent hosts (``python -m swarm.runtime.slots``, clients connecting only by TCP to the router's address),
-all with the command lines and environment of ``docker-compose.yml`` (host names replaced by
+agent hosts (``swarm agent --scenario S --slot auto``, clients connecting only by TCP to the
+router's address), all with the command lines and environment of ``docker-compose.yml`` (host names replaced by
 addresses, the scenario by a small one). The bridge lives in a namespace of its own, so the
 test adds nothing to the host's own network: every link, address and nft rule is inside
 namespaces it created (addresses in 198.18.0.0/15, the range reserved for benchmarks), and
@@ -57,11 +57,12 @@ goal = [20.0, 8.0]
 # monotonic clock (one clock for every namespace of this machine).
 WATCH = """
 import json, sys, time
+from swarm.wire import keys
 from swarm.wire import messages as m
 from swarm.transport.zenoh import ZenohOptions, open_transport
 t = open_transport(ZenohOptions(mode="client", connect=(sys.argv[1],)), "agent")
-ev = t.subscribe(m.events_key(sys.argv[2]), capacity=1024)
-st = t.subscribe(m.state_key(sys.argv[2]), capacity=4)
+ev = t.subscribe(keys.events_key(sys.argv[2]), capacity=1024)
+st = t.subscribe(keys.state_key(sys.argv[2]), capacity=4)
 last = 0.0
 try:
     while True:

@@ -10,8 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from swarm.control.controllers import AgentState, Neighbours, available_controllers, make_controller
-from swarm.control.orca import OrcaController, obstacle_polygons
+from swarm.control.controllers.orca import OrcaController, obstacle_polygons
+from swarm.control.registry import available_controllers, make_controller
+from swarm.control.state import AgentState, Neighbours
 from swarm.core.grid import OccupancyGrid
 
 ROOT = Path(__file__).resolve().parent.parent

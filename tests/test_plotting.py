@@ -10,7 +10,7 @@ from PIL import Image
 
 from swarm.core.grid import OccupancyGrid
 from swarm.results.plotting import agent_colour, save_run_plot, save_side_by_side
-from swarm.results.report import AgentOutcome, RunRecord
+from swarm.results.record import AgentOutcome, RunRecord
 
 
 def _grid() -> OccupancyGrid:

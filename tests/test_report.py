@@ -11,15 +11,9 @@ import pytest
 
 from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
-from swarm.results.report import (
-    AgentOutcome,
-    RunRecord,
-    driven_lengths,
-    load_report,
-    report_dict,
-    summary_table,
-    write_run_folder,
-)
+from swarm.results.folder import write_run_folder
+from swarm.results.record import AgentOutcome, RunRecord, driven_lengths
+from swarm.results.report import load_report, report_dict, summary_table
 
 TOP_KEYS: dict[str, type | tuple[type, ...]] = {
     "scenario": str,

@@ -13,17 +13,16 @@ from pathlib import Path
 import pytest
 from conftest import OPEN_MAP, THREE, Procs, wait_for, write_scenario
 
+from swarm.agent import slots
 from swarm.cli import build_parser
+from swarm.cli.options import ENV_VARS, zenoh_options
 from swarm.core.errors import InputError
-from swarm.runtime import slots
 from swarm.transport.zenoh import (
     DEFAULT_ENDPOINT,
     DEFAULT_ROUTER_ENDPOINT,
-    ENV_VARS,
     LEASE_MS,
     ZenohOptions,
     zenoh_config,
-    zenoh_options,
 )
 
 TIMEOUT = 120
@@ -231,7 +230,7 @@ def test_identical_replicas_claim_distinct_slots(tmp_path: Path, procs: Procs, p
 
 
 def test_slot_errors(tmp_path: Path) -> None:
-    from swarm.runtime.slots import free_slots, pick_slot
+    from swarm.agent.slots import free_slots, pick_slot
     from swarm.scenario.loader import load_scenario
 
     sc = load_scenario(write_scenario(tmp_path / "three.toml", THREE))

@@ -12,15 +12,10 @@ from PIL import Image
 
 from swarm.core.errors import InputError
 from swarm.planning.thetastar import ThetaStar
-from swarm.scenario.loader import (
-    AgentSpec,
-    apply_overrides,
-    circle_positions,
-    load_scenario,
-    scenario_with,
-    subdivide_grid,
-    swap_positions,
-)
+from swarm.scenario.groups import circle_positions, swap_positions
+from swarm.scenario.loader import load_scenario
+from swarm.scenario.overrides import apply_overrides, scenario_with
+from swarm.scenario.spec import AgentSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -399,7 +394,7 @@ def test_subdivide_keeps_geometry(tmp_path: Path) -> None:
     coarse = scenario_with(scenario, subdivide=1).load_grid()
     assert fine.extent == pytest.approx(coarse.extent)
     assert fine.occupied.mean() == pytest.approx(coarse.occupied.mean())
-    assert subdivide_grid(coarse, 1) is coarse
+    assert coarse.subdivide(1) is coarse
 
 
 def test_apply_overrides(tmp_path: Path) -> None:

@@ -8,7 +8,8 @@ from typing import Any
 
 import pytest
 
-from swarm.transport.base import InProcBus, Transport, key_matches
+from swarm.transport.base import Transport, key_matches
+from swarm.transport.inproc import InProcBus
 from swarm.transport.zenoh import ZenohOptions, ZenohTransport, zenoh_config
 
 

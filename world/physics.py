@@ -8,22 +8,13 @@ Model (all SI: metres, seconds, kilograms; world frame x right, y up):
 * Obstacles are static boxes: the merged rectangles of the blocked cells
   (:func:`swarm.core.obstacles.rectangles`) plus four walls just outside the map
   (:func:`swarm.core.obstacles.border`). Collision type :data:`OBSTACLE`.
-* Lazy obstacles (big maps): pymunk becomes unstable with tens of thousands of static shapes,
-  and a map of scattered blocked cells (``random512-20``) needs about 37 000 boxes. From
-  :data:`LAZY_OBSTACLE_THRESHOLD` rectangles on (or with ``lazy_obstacles=True``) the blocked
-  cells are covered tile by tile (:func:`swarm.core.obstacles.tile_obstacles`, tiles of
-  ``tile_cells`` cells, no box crosses a tile border) and only the boxes of *active* tiles are
-  shapes in the space; the four border walls always are. Every ``activation_period`` physics
-  steps, before the step, every tile within :attr:`World.activation_margin` (max-norm) of an
-  agent's centre is activated, and a tile no agent is within ``activation_margin +
-  tile edge / 2`` of (the hysteresis) is deactivated, unless an agent touches one of its boxes.
-  The margin is at least ``max radius + 2 * v * activation_period * dt +``
-  :data:`ACTIVATION_SAFETY`, with ``v`` the largest ``max_speed`` or current speed of any agent
-  (twice it, for speed gained in contacts), so between two updates no disc can reach a box
-  that is not in the space: contacts, their episode counts and the motion are what the full
-  set of boxes gives. :attr:`World.late_activations` counts boxes that were materialised
-  while a disc already reached them (0 unless that bound was broken). In lazy mode
-  :attr:`World.min_obstacle_gap` is measured on the grid's cells, not on the shapes.
+* Lazy obstacles (big maps): from :data:`LAZY_OBSTACLE_THRESHOLD` rectangles on (or with
+  ``lazy_obstacles=True``) only the obstacle tiles near agents are shapes in the space
+  (:class:`world.tiles.LazyObstacles`; the four border walls always are), with an activation
+  margin that no disc can outrun between two updates: contacts, their episode counts and the
+  motion are what the full set of boxes gives. :attr:`World.late_activations` counts boxes that
+  were materialised while a disc already reached them (0 unless that bound was broken). In lazy
+  mode :attr:`World.min_obstacle_gap` is measured on the grid's cells, not on the shapes.
 * Every agent is a dynamic disc body of mass ``agent_mass`` with infinite moment of inertia
   (it never spins). Collision type :data:`AGENT`. Friction 0 and elasticity 0 everywhere:
   a robot pressed against a wall or another robot slides along it instead of sticking, and
@@ -40,10 +31,10 @@ Model (all SI: metres, seconds, kilograms; world frame x right, y up):
   zero velocity), which is how a robot with its brakes on behaves: it stays where it stopped,
   others collide with it (contacts still count as agent-agent) and cannot push it.
   :meth:`World.freeze` does the same at once, without braking.
-* Contacts are counted as episodes with pymunk collision callbacks (``begin``/``separate``):
-  an agent-agent episode is one touching interval of one pair of agents; an agent-obstacle
-  episode is one interval in which an agent touches any obstacle shape, so sliding along a
-  wall that the decomposition split into several boxes is still one episode.
+* Contacts are counted as episodes with pymunk collision callbacks (``begin``/``separate``,
+  :class:`world.contacts.ContactLog`): an agent-agent episode is one touching interval of one
+  pair of agents; an agent-obstacle episode is one interval in which an agent touches any
+  obstacle shape.
 * There is no continuous collision detection: a body moving at speed ``v`` can sink up to
   ``v * dt`` into what it hits within the step of impact (about 5-8 mm at 1 m/s and
   ``dt = 0.01``) before the solver pushes it out; a body pressed on by its actuator rests
@@ -63,10 +54,13 @@ import numpy as np
 import pymunk
 import pymunk.batch
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from swarm.core.grid import OccupancyGrid
-from swarm.core.obstacles import ObstacleTiles, border, rectangles, tile_obstacles
+from swarm.core.obstacles import border, rectangles
+from world.batch import read_bodies, write_velocities
+from world.contacts import ContactLog
+from world.gaps import grid_obstacle_gap, min_surface_gap, spawn_refusal
+from world.tiles import ACTIVATION_SAFETY, LazyObstacles
 
 __all__ = [
     "ACTIVATION_SAFETY",
@@ -93,21 +87,11 @@ into a wall by its actuator sink about 6 mm into it; at 0.5 per step it stays be
 LAZY_OBSTACLE_THRESHOLD = 2000
 """From this many merged obstacle rectangles on (the border walls not counted), a world made with
 ``lazy_obstacles=None`` keeps only the obstacle tiles near its agents in the space."""
-ACTIVATION_SAFETY = 0.1
-"""Distance [m] added to the travel bound of the lazy-obstacle activation margin."""
-_WINDOW_CELLS = 1 << 22  # cells looked at in one vectorised nearest-blocked-cell query
-_SPEED_ALLOWANCE = 2.0  # the margin assumes a body moves at most twice the fastest speed
 
 _AGENT_CATEGORY = 0b01
 _OBSTACLE_CATEGORY = 0b10
 _OBSTACLE_QUERY = pymunk.ShapeFilter(
     categories=pymunk.ShapeFilter.ALL_CATEGORIES(), mask=_OBSTACLE_CATEGORY
-)
-_ALL_PAIRS_MAX = 128  # up to this many agents the minimum gap checks all pairs at once
-_READ_FIELDS = (
-    pymunk.batch.BodyFields.BODY_ID
-    | pymunk.batch.BodyFields.POSITION
-    | pymunk.batch.BodyFields.VELOCITY
 )
 
 
@@ -130,91 +114,6 @@ class WorldState:
     radii: NDArray[np.float64]
     time: float
     steps: int
-
-
-def min_surface_gap(positions: ArrayLike, radii: ArrayLike) -> float:
-    """Smallest surface-to-surface gap ``|p_i - p_j| - r_i - r_j`` [m] over all pairs ``i < j``.
-
-    Args:
-        positions: ``(N, 2)`` disc centres [m].
-        radii: ``(N,)`` disc radii [m].
-
-    Returns:
-        The gap [m] (negative = overlap); ``inf`` for fewer than two discs. Exact: up to
-        128 discs all pairs at once; above, a KD-tree finds an upper bound from nearest
-        neighbours and then every pair that could beat it.
-    """
-    p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-    r = np.asarray(radii, dtype=np.float64).reshape(-1)
-    n = len(p)
-    if n < 2:
-        return math.inf
-    if n <= _ALL_PAIRS_MAX:
-        i, j = np.triu_indices(n, k=1)
-        d = np.hypot(p[i, 0] - p[j, 0], p[i, 1] - p[j, 1])
-        return float(np.min(d - r[i] - r[j]))
-    tree = cKDTree(p)
-    dist, nearest = tree.query(p, k=2)
-    bound = float(np.min(dist[:, 1] - r - r[nearest[:, 1]]))
-    pairs = tree.query_pairs(bound + 2.0 * float(r.max()) + 1e-9, output_type="ndarray")
-    if len(pairs) == 0:
-        return bound
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = np.hypot(p[i, 0] - p[j, 0], p[i, 1] - p[j, 1])
-    return min(bound, float(np.min(d - r[i] - r[j])))
-
-
-def _distance_to_blocked(grid: OccupancyGrid, point: NDArray[np.float64], reach: float) -> float:
-    """Exact distance [m] from ``point`` [m, world frame] to the nearest blocked cell square or
-    to the outside of the map, if that is below ``reach`` [m]; otherwise ``inf``.
-    0 inside a blocked cell or outside the map."""
-    res = grid.resolution
-    q = grid.world_to_lattice(point)
-    span = reach / res
-    ix = np.arange(math.floor(q[0] - span) - 1, math.floor(q[0] + span) + 2)
-    iy = np.arange(math.floor(q[1] - span) - 1, math.floor(q[1] + span) + 2)
-    gx, gy = np.meshgrid(ix, iy)
-    inside = (gx >= 0) & (gx < grid.width) & (gy >= 0) & (gy < grid.height)
-    blocked = ~inside
-    blocked[inside] = grid.occupied[gy[inside], gx[inside]]
-    if not blocked.any():
-        return math.inf
-    dx = np.maximum(np.maximum(gx - q[0], q[0] - (gx + 1)), 0.0)
-    dy = np.maximum(np.maximum(gy - q[1], q[1] - (gy + 1)), 0.0)
-    d = float(np.min(np.hypot(dx, dy)[blocked])) * res
-    return d if d < reach else math.inf
-
-
-def _distances_to_blocked(
-    grid: OccupancyGrid, points: NDArray[np.float64], reach: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Exact distance [m] from each of ``points`` ``(K, 2)`` [m, world frame] to the nearest
-    blocked cell square or the outside of the map, where it is below ``reach`` ``(K,)`` [m];
-    otherwise ``inf``. 0 inside a blocked cell or outside the map. Vectorised over one window
-    of cells around every point, as wide as the largest reach needs."""
-    res = grid.resolution
-    q = grid.world_to_lattice(points).reshape(-1, 2)
-    span = math.ceil(float(np.max(reach)) / res) + 1
-    chunk = max(1, _WINDOW_CELLS // (2 * span + 1) ** 2)
-    if len(q) > chunk:  # bound the memory of the windows
-        parts = [
-            _distances_to_blocked(grid, points[i : i + chunk], reach[i : i + chunk])
-            for i in range(0, len(q), chunk)
-        ]
-        return np.concatenate(parts)
-    offsets = np.arange(-span, span + 1)
-    cx, cy = np.floor(q[:, 0]).astype(np.int64), np.floor(q[:, 1]).astype(np.int64)
-    gx = cx[:, None, None] + offsets[None, None, :]
-    gy = cy[:, None, None] + offsets[None, :, None]
-    inside = (gx >= 0) & (gx < grid.width) & (gy >= 0) & (gy < grid.height)
-    blocked = grid.occupied[np.clip(gy, 0, grid.height - 1), np.clip(gx, 0, grid.width - 1)]
-    blocked = blocked | ~inside
-    qx, qy = q[:, 0, None, None], q[:, 1, None, None]
-    dx = np.maximum(np.maximum(gx - qx, qx - (gx + 1)), 0.0)
-    dy = np.maximum(np.maximum(gy - qy, qy - (gy + 1)), 0.0)
-    d = np.where(blocked, np.hypot(dx, dy), np.inf).min(axis=(1, 2)) * res
-    out: NDArray[np.float64] = np.where(d < reach, d, np.inf)
-    return out
 
 
 class World:
@@ -280,27 +179,19 @@ class World:
         merged = rectangles(grid)
         lazy = len(merged) >= LAZY_OBSTACLE_THRESHOLD if lazy_obstacles is None else lazy_obstacles
         # Lazy obstacle tiles (None: every box is a shape for good).
-        self._tiles: ObstacleTiles | None = None
-        self._given_margin = activation_margin
-        self._period = activation_period
-        self._next_update = 0
-        self._late_activations = 0
-        self._tile_shapes: dict[int, list[pymunk.Shape]] = {}
-        self._shape_tile: dict[pymunk.Shape, int] = {}
+        self._lazy: LazyObstacles | None = None
         if lazy:
-            tiles = tile_obstacles(grid, tile_cells)
-            self._tiles = tiles
-            self._active = np.zeros(tiles.count, dtype=bool)
-            self._tile_contacts = np.zeros(tiles.count, dtype=np.int64)
+            self._lazy = LazyObstacles(
+                grid, space, self._make_boxes, tile_cells=tile_cells, period=activation_period,
+                margin=activation_margin, slop=COLLISION_SLOP,
+            )  # fmt: skip
             boxes = border(grid)
-            self._obstacle_count = len(tiles.boxes) + len(boxes)
+            self._obstacle_count = len(self._lazy.tiles.boxes) + len(boxes)
         else:
             boxes = np.concatenate([merged, border(grid)])
             self._obstacle_count = len(boxes)
-            self._active = np.ones(1, dtype=bool)
-            self._tile_contacts = np.zeros(1, dtype=np.int64)
         space.add(*self._make_boxes(boxes))
-        self._static_count = len(boxes)
+        self._border_count = len(boxes)
         space.on_collision(AGENT, AGENT, begin=self._begin_agent_agent)
         space.on_collision(
             AGENT,
@@ -326,11 +217,7 @@ class World:
         self._buffer = pymunk.batch.Buffer()
 
         self._steps = 0
-        self._agent_agent = 0
-        self._agent_obstacle = 0
-        self._contact_points: list[tuple[str, float, float, float]] = []
-        self._per_agent: dict[str, int] = {}
-        self._wall_contacts: dict[str, int] = {}
+        self._contacts = ContactLog()
         self._min_separation = math.inf
         self._min_obstacle_gap = math.inf
 
@@ -365,28 +252,31 @@ class World:
     def static_shape_count(self) -> int:
         """Number of obstacle boxes that are shapes in the physics space now (the four border
         walls included); :attr:`obstacle_count` unless obstacles are lazy."""
-        return self._static_count
+        return self._border_count + (self._lazy.shape_count if self._lazy is not None else 0)
 
     @property
     def lazy_obstacles(self) -> bool:
         """Whether only the obstacle tiles near agents are in the space."""
-        return self._tiles is not None
+        return self._lazy is not None
 
     @property
     def activation_margin(self) -> float:
         """Distance [m] from an agent's centre (max-norm) within which obstacle tiles are made
         active now: the given margin raised to the safe bound for the agents in the world (see
         the module docstring); ``inf`` when obstacles are not lazy."""
-        if self._tiles is None:
+        if self._lazy is None:
             return math.inf
-        return max(self._given_margin or 0.0, self._required_margin())
+        required = self._lazy.required_margin(
+            self._radii, self._max_speed, self._velocities, self._dt
+        )
+        return max(self._lazy.given_margin or 0.0, required)
 
     @property
     def late_activations(self) -> int:
         """Obstacle boxes that were put into the space while an agent's disc already reached
         them: 0 unless some body outran :attr:`activation_margin` (then a contact may have been
         missed or counted late)."""
-        return self._late_activations
+        return self._lazy.late_activations if self._lazy is not None else 0
 
     def active_obstacle_boxes(self) -> NDArray[np.float64]:
         """``(K, 4)`` rows ``(x0, y0, x1, y1)`` [m, world frame]: the bounding boxes of the
@@ -401,10 +291,10 @@ class World:
         """``(K, 4)`` rows ``(x0, y0, x1, y1)`` [m, world frame]: the squares of the active
         obstacle tiles (cut at the map extent); the map extent as one row when obstacles are
         not lazy."""
-        if self._tiles is None:
+        if self._lazy is None:
             xmin, xmax, ymin, ymax = self._grid.extent
             return np.array([[xmin, ymin, xmax, ymax]], dtype=np.float64)
-        return self._tiles.bounds[self._active].copy()
+        return self._lazy.tiles.bounds[self._lazy.active].copy()
 
     @property
     def steps(self) -> int:
@@ -430,30 +320,19 @@ class World:
     @property
     def collisions(self) -> dict[str, int]:
         """Contact episodes so far: ``{"agent_agent": int, "agent_obstacle": int}``."""
-        return {"agent_agent": self._agent_agent, "agent_obstacle": self._agent_obstacle}
+        c = self._contacts
+        return {"agent_agent": c.agent_agent, "agent_obstacle": c.agent_obstacle}
 
     @property
     def contact_points(self) -> list[tuple[str, float, float, float]]:
         """Where each counted contact episode began: ``(kind, time [s], x, y)`` rows, kind
         ``"agent_agent"`` or ``"agent_obstacle"``, position [m, world frame] of the contact."""
-        return list(self._contact_points)
-
-    def _record_contact(self, kind: str, arbiter: pymunk.Arbiter) -> None:
-        points = arbiter.contact_point_set.points
-        if points:
-            p = points[0].point_a
-            x, y = float(p.x), float(p.y)
-        else:  # no manifold yet: use the midpoint of the two shapes' bounding boxes
-            a, b = arbiter.shapes
-            ba, bb = a.bb, b.bb
-            x = 0.25 * float(ba.left + ba.right + bb.left + bb.right)
-            y = 0.25 * float(ba.bottom + ba.top + bb.bottom + bb.top)
-        self._contact_points.append((kind, self.time, x, y))
+        return list(self._contacts.points)
 
     def agent_collisions(self, agent_id: str) -> int:
         """Contact episodes (with agents and obstacles) agent ``agent_id`` took part in. Also
         answers for removed agents. Raises ``KeyError`` for an id never spawned."""
-        return self._per_agent[agent_id]
+        return self._contacts.per_agent[agent_id]
 
     @property
     def min_separation(self) -> float:
@@ -500,40 +379,9 @@ class World:
             return f"agent id {agent_id!r} is already in the world"
         if self._max_agents is not None and len(self._ids) >= self._max_agents:
             return f"the world is full: it holds max_agents = {self._max_agents} agents"
-        if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
-            return f"radius must be a positive number of metres, got {radius!r}"
-        if not (
-            isinstance(max_speed, (int, float)) and math.isfinite(max_speed) and max_speed >= 0
-        ):
-            return f"max_speed must be a non-negative number of m/s, got {max_speed!r}"
-        p = np.asarray(position, dtype=np.float64)
-        if p.shape != (2,) or not np.all(np.isfinite(p)):
-            return f"position must be two finite numbers [m], got {position!r}"
-        x, y = float(p[0]), float(p[1])
-        xmin, xmax, ymin, ymax = self._grid.extent
-        if not bool(self._grid.contains(p)):
-            return (
-                f"position ({x:g}, {y:g}) is outside the map "
-                f"(x in [{xmin:g}, {xmax:g}], y in [{ymin:g}, {ymax:g}])"
-            )
-        near = _distance_to_blocked(self._grid, p, float(radius))
-        if near < radius - 1e-9:  # touching, up to rounding, is allowed
-            inner = min(x - xmin, xmax - x, y - ymin, ymax - y)
-            what = "the map border" if inner < radius and inner <= near else "an obstacle"
-            return (
-                f"a disc of radius {radius:g} m at ({x:g}, {y:g}) overlaps {what} "
-                f"(nearest blocked point {near:.4g} m from its centre)"
-            )
-        if self._ids:
-            d = np.hypot(self._positions[:, 0] - x, self._positions[:, 1] - y)
-            gaps = d - self._radii - radius
-            k = int(np.argmin(gaps))
-            if gaps[k] < 0:
-                return (
-                    f"a disc of radius {radius:g} m at ({x:g}, {y:g}) overlaps agent "
-                    f"{self._ids[k]!r} (surface gap {gaps[k]:.4g} m)"
-                )
-        return None
+        return spawn_refusal(
+            self._grid, self._ids, self._positions, self._radii, position, radius, max_speed
+        )
 
     def add_agent(
         self, agent_id: str, position: ArrayLike, radius: float, max_speed: float
@@ -564,10 +412,9 @@ class World:
         self._parked = np.append(self._parked, False)
         self._frozen = np.append(self._frozen, False)
         self._body_ids = np.append(self._body_ids, np.uintp(body.id))
-        self._per_agent.setdefault(agent_id, 0)
-        self._wall_contacts[agent_id] = 0
+        self._contacts.add_agent(agent_id)
         self._read()
-        if self._tiles is not None:
+        if self._lazy is not None:
             self._update_tiles(spawned=self._row[agent_id])  # the tiles around the newcomer
 
     def remove_agent(self, agent_id: str) -> None:
@@ -586,7 +433,7 @@ class World:
         self._parked = np.delete(self._parked, k)
         self._frozen = np.delete(self._frozen, k)
         self._body_ids = np.delete(self._body_ids, k)
-        self._wall_contacts.pop(agent_id, None)
+        self._contacts.remove_agent(agent_id)
         self._read()
 
     def park(self, agent_id: str) -> None:
@@ -657,7 +504,7 @@ class World:
         )
 
     def _step_once(self) -> None:
-        if self._tiles is not None and self._steps >= self._next_update:
+        if self._lazy is not None and self._steps >= self._lazy.next_update:
             self._update_tiles()
         if self._ids:
             v = self._velocities
@@ -688,42 +535,15 @@ class World:
             self._frozen[k] = True
         self._read()  # a type change may reorder pymunk's body list
 
-    def _native_rows(self, native_ids: NDArray[np.uintp]) -> NDArray[np.int64]:
-        """Table row of each body in pymunk's native iteration order; -1 for bodies that are no
-        agent (the space's static body is part of the iteration)."""
-        order = np.argsort(self._body_ids)
-        pos = np.searchsorted(self._body_ids, native_ids, sorter=order)
-        pos = np.minimum(pos, max(len(order) - 1, 0))
-        rows = np.full(len(native_ids), -1, dtype=np.int64)
-        if len(order):
-            hit = self._body_ids[order[pos]] == native_ids
-            rows[hit] = order[pos[hit]]
-        return rows
-
     def _read(self) -> None:
         """Refresh the cached positions and velocities (table order) in one batch call."""
-        buf = self._buffer
-        buf.clear()
-        pymunk.batch.get_space_bodies(self._space, _READ_FIELDS, buf)
-        native_ids = np.frombuffer(buf.int_buf(), dtype=np.uintp)
-        floats = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
-        rows = self._native_rows(native_ids)
-        self._native = rows
-        agent = rows >= 0
-        pos = np.empty((len(self._ids), 2))
-        vel = np.empty((len(self._ids), 2))
-        pos[rows[agent]] = floats[agent, 0:2]
-        vel[rows[agent]] = floats[agent, 2:4]
-        self._positions, self._velocities = pos, vel
+        self._native, self._positions, self._velocities = read_bodies(
+            self._space, self._buffer, self._body_ids, len(self._ids)
+        )
 
     def _write_velocities(self, v: NDArray[np.float64]) -> None:
         """Set every agent body's velocity (table order) in one batch call (other bodies: 0)."""
-        records = np.zeros((len(self._native), 2))
-        agent = self._native >= 0
-        records[agent] = v[self._native[agent]]
-        out = pymunk.batch.Buffer()
-        out.set_float_buf(records.reshape(-1))
-        pymunk.batch.set_space_bodies(self._space, pymunk.batch.BodyFields.VELOCITY, out)
+        write_velocities(self._space, self._native, v)
 
     def _update_obstacle_gap(self) -> None:
         """Lower ``min_obstacle_gap`` with exact nearest-point queries, only for the agents
@@ -736,21 +556,10 @@ class World:
         clearance = grid.clearance[iy, ix]
         lower = clearance - math.sqrt(2.0) * grid.resolution - self._radii
         best = self._min_obstacle_gap
-        if self._tiles is not None:  # not every box is a shape: ask the grid's cells
-            # ... and it is <= centre clearance + point offset (<= half a diagonal). The agent
-            # with the smallest such upper bound goes first, so the others' windows of cells
-            # only reach as far as that gap (a few cells, once anything came near a wall).
-            upper = clearance + grid.resolution - self._radii
-            first = int(np.argmin(upper))
-            for rows in (np.array([first]), np.flatnonzero(lower < best)):
-                if len(rows) == 0 or not lower[rows].min() < best:
-                    continue
-                reaches = clearance[rows] + grid.resolution
-                if math.isfinite(best):
-                    reaches = np.minimum(reaches, best + self._radii[rows])
-                d = _distances_to_blocked(grid, self._positions[rows], reaches)
-                best = min(best, float(np.min(d - self._radii[rows])))
-            self._min_obstacle_gap = best
+        if self._lazy is not None:  # not every box is a shape: ask the grid's cells
+            self._min_obstacle_gap = grid_obstacle_gap(
+                grid, self._positions, self._radii, clearance, lower, best
+            )
             return
         xmin, xmax, ymin, ymax = grid.extent
         reach_all = math.hypot(xmax - xmin, ymax - ymin) + 1.0
@@ -778,69 +587,13 @@ class World:
             shapes.append(shape)
         return shapes
 
-    def _required_margin(self) -> float:
-        """The safe activation margin [m] for the agents in the world now."""
-        if not self._ids:
-            return ACTIVATION_SAFETY
-        speed = max(
-            float(self._max_speed.max()),
-            float(np.max(np.hypot(self._velocities[:, 0], self._velocities[:, 1]))),
-        )
-        travel = _SPEED_ALLOWANCE * speed * self._period * self._dt
-        return float(self._radii.max()) + travel + ACTIVATION_SAFETY
-
     def _update_tiles(self, spawned: int | None = None) -> None:
-        """Activate the tiles near agents, deactivate the ones no agent is near (hysteresis:
-        half a tile edge) and nothing touches; the next update is due ``activation_period``
-        steps from now. ``spawned``: the row of an agent just added, whose disc may touch an
-        obstacle from the start (that is no late activation)."""
-        tiles = self._tiles
-        assert tiles is not None
-        self._next_update = self._steps + self._period
-        margin = self.activation_margin
-        want = tiles.near(self._positions, margin)
-        keep = tiles.near(self._positions, margin + 0.5 * tiles.size)
-        active = want | (self._active & keep) | (self._tile_contacts > 0)
-        on = np.flatnonzero(active & ~self._active)
-        off = np.flatnonzero(self._active & ~active)
-        if len(off):
-            gone = [shape for k in off.tolist() for shape in self._tile_shapes.pop(k, [])]
-            if gone:
-                self._space.remove(*gone)
-            for shape in gone:
-                del self._shape_tile[shape]
-            self._static_count -= len(gone)
-        if len(on):
-            self._late_activations += self._reached(tiles, on, spawned)
-            added: list[pymunk.Shape] = []
-            for k in on.tolist():
-                shapes = self._make_boxes(tiles.tile_boxes(k))
-                if shapes:
-                    self._tile_shapes[k] = shapes
-                    for shape in shapes:
-                        self._shape_tile[shape] = k
-                    added.extend(shapes)
-            if added:
-                self._space.add(*added)
-            self._static_count += len(added)
-        self._active = active
-
-    def _reached(self, tiles: ObstacleTiles, on: NDArray[np.intp], spawned: int | None) -> int:
-        """How many boxes of tiles ``on`` the disc of an agent (other than row ``spawned``)
-        already reaches (within the collision slop)."""
-        rows = np.arange(len(self._ids))
-        if spawned is not None:
-            rows = rows[rows != spawned]
-        if len(rows) == 0:
-            return 0
-        boxes = np.concatenate([tiles.tile_boxes(k) for k in on.tolist()])
-        if len(boxes) == 0:
-            return 0
-        px, py = self._positions[None, rows, 0], self._positions[None, rows, 1]
-        dx = np.maximum(np.maximum(boxes[:, 0:1] - px, px - boxes[:, 2:3]), 0.0)
-        dy = np.maximum(np.maximum(boxes[:, 1:2] - py, py - boxes[:, 3:4]), 0.0)
-        reach = self._radii[None, rows] + COLLISION_SLOP
-        return int(np.count_nonzero(np.any(np.hypot(dx, dy) < reach, axis=1)))
+        """Bring the lazy obstacle tiles up to date with the agents (``spawned``: the row of an
+        agent just added, see :meth:`world.tiles.LazyObstacles.update`)."""
+        assert self._lazy is not None
+        self._lazy.update(
+            self._positions, self._radii, self.activation_margin, self._steps, spawned
+        )
 
     # ------------------------------------------------------------------ contacts
     def _begin_agent_agent(
@@ -850,45 +603,32 @@ class World:
         ida, idb = self._shape_id.get(a), self._shape_id.get(b)
         if ida is None or idb is None:
             return
-        self._agent_agent += 1
-        self._per_agent[ida] += 1
-        self._per_agent[idb] += 1
-        self._record_contact("agent_agent", arbiter)
+        self._contacts.agents_touched(ida, idb, arbiter, self.time)
 
-    def _agent_of(self, arbiter: pymunk.Arbiter) -> str | None:
+    def _agent_and_obstacle(self, arbiter: pymunk.Arbiter) -> tuple[str | None, pymunk.Shape]:
         a, b = arbiter.shapes
-        return self._shape_id.get(a) if a.collision_type == AGENT else self._shape_id.get(b)
-
-    def _touch_tile(self, arbiter: pymunk.Arbiter, change: int) -> None:
-        """Count a begun (+1) or ended (-1) contact with a lazy tile's box, so a tile is never
-        deactivated while something touches it."""
-        if self._shape_tile:
-            a, b = arbiter.shapes
-            k = self._shape_tile.get(b if a.collision_type == AGENT else a)
-            if k is not None:
-                self._tile_contacts[k] = max(0, int(self._tile_contacts[k]) + change)
+        if a.collision_type == AGENT:
+            return self._shape_id.get(a), b
+        return self._shape_id.get(b), a
 
     def _begin_agent_obstacle(
         self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object
     ) -> None:
-        agent = self._agent_of(arbiter)
+        agent, obstacle = self._agent_and_obstacle(arbiter)
         if agent is None:
             return
-        if self._wall_contacts[agent] == 0:
-            self._agent_obstacle += 1
-            self._per_agent[agent] += 1
-            self._record_contact("agent_obstacle", arbiter)
-        self._wall_contacts[agent] += 1
-        self._touch_tile(arbiter, +1)
+        self._contacts.wall_touched(agent, arbiter, self.time)
+        if self._lazy is not None:
+            self._lazy.touch(obstacle, +1)
 
     def _separate_agent_obstacle(
         self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object
     ) -> None:
-        agent = self._agent_of(arbiter)
-        if agent is not None and agent in self._wall_contacts:
-            self._wall_contacts[agent] = max(0, self._wall_contacts[agent] - 1)
+        agent, obstacle = self._agent_and_obstacle(arbiter)
         if agent is not None:
-            self._touch_tile(arbiter, -1)
+            self._contacts.wall_left(agent)
+            if self._lazy is not None:
+                self._lazy.touch(obstacle, -1)
 
 
 def _clip_norm(v: NDArray[np.float64], limit: NDArray[np.float64]) -> NDArray[np.float64]:

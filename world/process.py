@@ -29,22 +29,23 @@ the agent exits 3 when it sees that.
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.control.neighbours import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.grid import OccupancyGrid
-from swarm.results.report import AgentOutcome, AgentStatus, RunRecord
-from swarm.scenario.loader import AgentSpec
+from swarm.results.record import AgentStatus, RunRecord
+from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
+from swarm.wire import keys
 from swarm.wire import messages as m
 from world.physics import World
+from world.record import build_record
 
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
 
@@ -57,7 +58,7 @@ class WorldConfig:
     = serve until stopped); the ``*_timeout`` ones are wall-clock bounds."""
 
     grid: OccupancyGrid
-    name: str = m.DEFAULT_WORLD
+    name: str = keys.DEFAULT_WORLD
     scenario: str = "world"
     dt: float = 0.01
     rate: float = 20.0
@@ -70,7 +71,6 @@ class WorldConfig:
     seed: int = 0
     transport: str = "zenoh"
     max_agents: int | None = 1000
-    neighbour_radius: float = 6.0
     end_when_done: bool = True
     lockstep_timeout: float = 2.0
     first_command_timeout: float = 60.0
@@ -79,6 +79,28 @@ class WorldConfig:
     stale_after: float = 0.5
     silence_timeout: float = 5.0
     heartbeat: float = 0.25
+
+    @classmethod
+    def from_scenario(
+        cls, scenario: Scenario, *, seed: int, transport: str, name: str
+    ) -> WorldConfig:
+        """The world of ``scenario`` (command-line overrides already applied)."""
+        w = scenario.world
+        return cls(
+            grid=scenario.load_grid(),
+            name=name,
+            scenario=scenario.name,
+            dt=w.dt,
+            rate=w.rate,
+            time_limit=w.time_limit,
+            mode=w.mode,
+            realtime_factor=w.realtime_factor,
+            schedule=tuple(scenario.agents),
+            controller=scenario.controller.name,
+            params=dict(scenario.controller.params),
+            seed=seed,
+            transport=transport,
+        )
 
     @property
     def steps_per_tick(self) -> int:
@@ -132,14 +154,14 @@ class WorldProcess:
         self.drops = m.DropCounter(f"world {w}")
         self.latencies: list[float] = []  # [s] state broadcast -> command received, realtime
         n = max(64, 4 * len(config.schedule))
-        self._cmd = transport.subscribe(m.cmd_wildcard(w), capacity=4 * n)
-        self._plans = transport.subscribe(m.plan_wildcard(w), capacity=n)
-        self._control = transport.subscribe(m.control_key(w), capacity=8)
-        self._spawn = transport.serve(m.spawn_key(w))
-        self._map = transport.serve(m.map_key(w))
-        self._stats = transport.serve(m.stats_key(w))
-        self._alive = transport.subscribe_liveliness(m.alive_prefix(w), history=True)
-        self._token = transport.declare_token(m.world_alive_key(w))
+        self._cmd = transport.subscribe(keys.cmd_wildcard(w), capacity=4 * n)
+        self._plans = transport.subscribe(keys.plan_wildcard(w), capacity=n)
+        self._control = transport.subscribe(keys.control_key(w), capacity=8)
+        self._spawn = transport.serve(keys.spawn_key(w))
+        self._map = transport.serve(keys.map_key(w))
+        self._stats = transport.serve(keys.stats_key(w))
+        self._alive = transport.subscribe_liveliness(keys.alive_prefix(w), history=True)
+        self._token = transport.declare_token(keys.world_alive_key(w))
         self._pending: list[tuple[m.SpawnRequest, IncomingQuery]] = []
         self._schedule = {a.id: a for a in config.schedule}
         self._gone: set[str] = set()  # tokens seen disappearing
@@ -248,7 +270,7 @@ class WorldProcess:
                 self.agents[msg.id].planned_length = msg.length
 
     def _read_liveliness(self) -> None:
-        prefix = m.alive_key(self.config.name, "")
+        prefix = keys.alive_key(self.config.name, "")
         for change in self._alive.drain():
             agent_id = change.key[len(prefix) :] if change.key.startswith(prefix) else ""
             a = self.agents.get(agent_id)
@@ -432,7 +454,7 @@ class WorldProcess:
                         seed=cfg.seed,
                         controller=cfg.controller,
                         params=dict(cfg.params),
-                        neighbour_radius=cfg.neighbour_radius,
+                        neighbour_radius=DEFAULT_NEIGHBOUR_RADIUS,
                         realtime_factor=cfg.realtime_factor,
                     )
                 )
@@ -452,7 +474,7 @@ class WorldProcess:
         msg = m.State(self.tick, st.time, st.ids, st.positions, st.velocities, st.radii, flags,
                       stamp=time.time())  # fmt: skip
         self._last_state = m.encode(msg)
-        self.transport.publish(m.state_key(self.config.name), self._last_state)
+        self.transport.publish(keys.state_key(self.config.name), self._last_state)
         self._tick_wall = now
         self._last_beat = now
         for k, agent_id in enumerate(st.ids):
@@ -463,7 +485,7 @@ class WorldProcess:
     def _beat(self, now: float) -> None:
         """Repeat the last state while waiting, so late joiners and lost samples recover."""
         if self._last_state is not None and now - self._last_beat >= self.config.heartbeat:
-            self.transport.publish(m.state_key(self.config.name), self._last_state)
+            self.transport.publish(keys.state_key(self.config.name), self._last_state)
             self._last_beat = now
 
     def _advance(self, now: float) -> None:
@@ -502,7 +524,7 @@ class WorldProcess:
 
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
-        self.transport.publish(m.events_key(self.config.name), m.encode(ev))
+        self.transport.publish(keys.events_key(self.config.name), m.encode(ev))
 
     def _end(self, reason: str) -> None:
         if self.finished:
@@ -525,76 +547,8 @@ class WorldProcess:
 
     # ------------------------------------------------------------------ results
     def record(self) -> RunRecord:
-        """The :class:`~swarm.results.report.RunRecord` of the run so far."""
-        cfg = self.config
-        end = self._ended_wall if self._ended_wall is not None else time.monotonic()
-        ids = sorted(self._index, key=self._index.__getitem__)
-        rows = np.array(self._rows) if self._rows else np.zeros((0, 6))
-        outcomes = []
-        for a in self.agents.values():
-            o = AgentOutcome(
-                id=a.id,
-                pid=a.request.pid,
-                status=a.status,
-                spawn_time=a.spawn_time,
-                planned_length=a.planned_length,
-                collisions=self.world.agent_collisions(a.id) if a.id in self.world else 0,
-                reason=a.reason,
-            )
-            if a.arrival_time is not None:
-                o.time_to_goal = a.arrival_time - a.spawn_time
-            outcomes.append(o)
-        for spec in cfg.schedule:  # scheduled but never spawned (run ended first)
-            if spec.id not in self.agents:
-                outcomes.append(
-                    AgentOutcome(id=spec.id, status="lost", reason="never spawned before the end")
-                )
-        if len(rows):
-            for o in outcomes:
-                if o.id in self._index:
-                    r = rows[rows[:, 1] == self._index[o.id]]
-                    o.path_length = float(np.sum(np.hypot(*np.diff(r[:, 2:4], axis=0).T)))
-        col = self.world.collisions
-        extra: dict[str, Any] = {
-            "world": cfg.name,
-            "end_reason": self.end_reason,
-            "dropped_messages": dict(self.drops.counts),
-            "radii": {a.id: a.request.radius for a in self.agents.values()},
-            "starts": {a.id: list(a.request.start) for a in self.agents.values()},
-            "goals": {a.id: list(a.request.goal) for a in self.agents.values()},
-            "planned_paths": {
-                a.id: a.planned.tolist() for a in self.agents.values() if a.planned is not None
-            },
-            "collision_points": [[x, y] for _, _, x, y in self.world.contact_points],
-            "contacts": [
-                {"kind": kind, "t": t, "x": x, "y": y}
-                for kind, t, x, y in self.world.contact_points
-            ],
-        }
-        if self.latencies:
-            lat = np.array(self.latencies) * 1e3
-            extra["latency_ms"] = {
-                "median": float(np.median(lat)),
-                "p99": float(np.percentile(lat, 99)),
-                "count": len(lat),
-            }
-        return RunRecord(
-            scenario=cfg.scenario,
-            controller=cfg.controller,
-            transport=cfg.transport,
-            seed=cfg.seed,
-            mode=cfg.mode,
-            sim_time=self.time,
-            wall_time=end - self._started_wall,
-            agents=outcomes,
-            collisions_agent_agent=int(col["agent_agent"]),
-            collisions_agent_obstacle=int(col["agent_obstacle"]),
-            min_separation=self.world.min_separation,
-            trajectories=rows,
-            agent_ids=ids,
-            planned_paths={a.id: a.planned for a in self.agents.values() if a.planned is not None},
-            extra=extra,
-        )
+        """The :class:`~swarm.results.record.RunRecord` of the run so far."""
+        return build_record(self)
 
     def close(self) -> None:
         """Withdraw the world's token and close the transport."""
@@ -618,8 +572,3 @@ def serve(process: WorldProcess, should_stop: Callable[[], bool] = lambda: False
     finally:
         if process.drops.total:
             print(f"world: dropped {process.drops.counts} bad messages", file=sys.stderr)
-
-
-def pid() -> int:
-    """This process's id (for logs)."""
-    return os.getpid()

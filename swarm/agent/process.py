@@ -12,8 +12,8 @@ Life of an agent:
 2. liveliness token ``@swarm/<w>/alive/<id>``, map query ``swarm/<w>/map``,
 3. Theta* on the map inflated by its radius (no path -> tells the world, exit 3), publishes its
    :class:`~swarm.wire.messages.Plan`,
-4. on every new :class:`~swarm.wire.messages.State` tick: own state + the neighbours within
-   ``neighbour_radius`` -> controller -> :class:`~swarm.wire.messages.Command` for that tick,
+4. on every new :class:`~swarm.wire.messages.State` tick: own state + every fresh peer ->
+   controller (which selects its neighbours) -> :class:`~swarm.wire.messages.Command`,
 5. arrival (the controller's test) -> ``arrived`` command; exits 0 once the world confirmed it.
 
 Faults (``docs/runtime.md``): in realtime the agent knows each state's age from its wall stamp
@@ -36,22 +36,20 @@ from __future__ import annotations
 
 import bisect
 import math
-import os
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from swarm.core.errors import EXIT_NOT_ARRIVED, EXIT_OK
+from swarm.scenario.spec import AgentSpec
 from swarm.transport.base import PendingQuery, Transport
+from swarm.wire import keys
 from swarm.wire import messages as m
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["AgentConfig", "AgentProcess", "predict_own", "run_agent"]
 
@@ -80,7 +78,7 @@ class AgentConfig:
     max_speed: float = 1.0
     controller: str = ""
     params: dict[str, float] = field(default_factory=dict)
-    world: str = m.DEFAULT_WORLD
+    world: str = keys.DEFAULT_WORLD
     pid: int | None = None
     connect_timeout: float = 30.0
     spawn_timeout: float = 90.0
@@ -92,6 +90,20 @@ class AgentConfig:
     peer_timeout: float = 3.0
     max_accel: float = 3.0
     uncertainty_cap: float = 1.0
+
+    @classmethod
+    def from_spec(cls, spec: AgentSpec, *, world: str, **options: Any) -> AgentConfig:
+        """The agent of a scenario's ``spec`` in world ``world``; ``options`` set any other
+        field (its controller is the world's unless ``controller`` is given)."""
+        return cls(
+            id=spec.id,
+            start=spec.start,
+            goal=spec.goal,
+            radius=spec.radius,
+            max_speed=spec.max_speed,
+            world=world,
+            **options,
+        )
 
 
 @dataclass
@@ -159,9 +171,9 @@ class AgentProcess:
         self.ticks_answered = 0
         self.respawns = 0
         self.ages: list[float] = []  # [s] age of the state each command was computed from
-        self._state_sub = transport.subscribe(m.state_key(w), capacity=4)
-        self._events = transport.subscribe(m.events_key(w), capacity=256)
-        self._world_alive = transport.subscribe_liveliness(m.world_alive_key(w), history=True)
+        self._state_sub = transport.subscribe(keys.state_key(w), capacity=4)
+        self._events = transport.subscribe(keys.events_key(w), capacity=256)
+        self._world_alive = transport.subscribe_liveliness(keys.world_alive_key(w), history=True)
         self._phase = "spawn"
         self._started = clock()
         self._start = config.start
@@ -265,7 +277,7 @@ class AgentProcess:
             if now < self._retry_at:
                 return
             self._query = self.transport.query(
-                m.spawn_key(c.world), m.encode(self._request()), c.spawn_timeout
+                keys.spawn_key(c.world), m.encode(self._request()), c.spawn_timeout
             )
             return
         replies = self._query.poll()
@@ -276,7 +288,7 @@ class AgentProcess:
             try:
                 msg = m.decode(raw)
             except m.MessageError as exc:
-                self.drops.drop(exc, m.spawn_key(c.world))
+                self.drops.drop(exc, keys.spawn_key(c.world))
                 continue
             if isinstance(msg, m.SpawnReply) and msg.id == c.id:
                 if not msg.accepted:
@@ -287,8 +299,8 @@ class AgentProcess:
                     return
                 self._reply = msg
                 if self._token is None:
-                    self._token = self.transport.declare_token(m.alive_key(c.world, c.id))
-                self._query = self.transport.query(m.map_key(c.world), b"", c.spawn_timeout)
+                    self._token = self.transport.declare_token(keys.alive_key(c.world, c.id))
+                self._query = self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout)
                 self._phase = "map"
                 return
         if self.respawns and now - self._orphan_since > c.world_gone_timeout:
@@ -316,14 +328,14 @@ class AgentProcess:
             try:
                 msg = m.decode(raw)
             except m.MessageError as exc:
-                self.drops.drop(exc, m.map_key(c.world))
+                self.drops.drop(exc, keys.map_key(c.world))
                 continue
             if isinstance(msg, m.MapData):
                 grid_msg = msg
         if grid_msg is None:
             self._orphan(now, "no map")
             return
-        from swarm.control.controllers import make_controller
+        from swarm.control.registry import DEFAULT_CONTROLLER, make_controller
         from swarm.planning.thetastar import NoPathError, ThetaStar
 
         grid = grid_msg.to_grid()
@@ -334,9 +346,9 @@ class AgentProcess:
             self._final(EXIT_NOT_ARRIVED, f"no path from {self._start} to {c.goal}: {exc}", now)
             return
         self.transport.publish(
-            m.plan_key(c.world, c.id), m.encode(m.Plan(c.id, path.waypoints, path.length))
+            keys.plan_key(c.world, c.id), m.encode(m.Plan(c.id, path.waypoints, path.length))
         )
-        name = c.controller or self._reply.controller or "dipole-flow"
+        name = c.controller or self._reply.controller or DEFAULT_CONTROLLER
         params = (
             dict(self._reply.params)
             if not c.controller or c.controller == self._reply.controller
@@ -443,7 +455,7 @@ class AgentProcess:
 
     def _drive(self, latest: m.State, k: int, now: float) -> None:
         c = self.config
-        from swarm.control.controllers import AgentState, Neighbours
+        from swarm.control.state import AgentState, Neighbours
 
         assert self._reply is not None
         pos = latest.positions
@@ -480,13 +492,11 @@ class AgentProcess:
             if not getattr(params, "extrapolate_peers", False):
                 ppos = ppos + pvel * pages[:, None]
             prad = prad + np.minimum(0.5 * c.max_accel * pages**2, c.uncertainty_cap)
-        d = np.hypot(ppos[:, 0] - me.position[0], ppos[:, 1] - me.position[1])
-        idx = np.flatnonzero(d <= self._reply.neighbour_radius)
-        # Without compensation the agent is blind to the age of its data (ages 0), so a
-        # controller that extrapolates by age does not compensate either.
-        shown_ages = pages[idx] if c.compensation else np.zeros(len(idx))
-        peers = Neighbours(tuple(ids[i] for i in idx), ppos[idx], pvel[idx], prad[idx],
-                           shown_ages)  # fmt: skip
+        # Every fresh peer goes to the controller, which selects its neighbours itself
+        # (swarm.control.neighbours). Without compensation the agent is blind to the age of its
+        # data (ages 0), so a controller that extrapolates by age does not compensate either.
+        shown_ages = pages if c.compensation else np.zeros(len(ids))
+        peers = Neighbours(tuple(ids), ppos, pvel, prad, shown_ages)
         if age > c.stop_age:
             v = np.zeros(2)  # too old to act on: stop and wait for fresh data
         else:
@@ -503,7 +513,7 @@ class AgentProcess:
     def _send(self, tick: int, v: tuple[float, float], status: str, reason: str = "") -> None:
         c = self.config
         cmd = m.Command(c.id, max(tick, 0), v, status, reason)  # type: ignore[arg-type]
-        self.transport.publish(m.cmd_key(c.world, c.id), m.encode(cmd))
+        self.transport.publish(keys.cmd_key(c.world, c.id), m.encode(cmd))
 
     def _final(self, code: int, reason: str, now: float) -> None:
         """Wait for the world to confirm our final status before exiting."""
@@ -556,19 +566,3 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
     if code != EXIT_OK:
         print(f"swarm agent {agent.config.id}: {agent.reason}", file=sys.stderr)
     return code
-
-
-def default_pid() -> int:
-    """This process's id."""
-    return os.getpid()
-
-
-def finite_pair(text: str) -> tuple[float, float]:
-    """Parse ``"X,Y"`` [m] into two finite floats; ``ValueError`` otherwise."""
-    parts = text.split(",")
-    if len(parts) != 2:
-        raise ValueError(f"expected X,Y, got {text!r}")
-    x, y = float(parts[0]), float(parts[1])
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"expected finite X,Y, got {text!r}")
-    return (x, y)

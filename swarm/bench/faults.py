@@ -76,15 +76,19 @@ def _points(args: argparse.Namespace, controllers: list[str]) -> list[dict[str, 
 
 def run(point: dict[str, Any], out: Path, seed: int) -> dict[str, Any]:
     """One point of the sweep as processes; returns the point with its outcome."""
-    from swarm.cli.run import run_scenario
+    from swarm.runtime.run import run_scenario
+    from swarm.scenario.loader import load_scenario
+    from swarm.scenario.overrides import apply_overrides
 
     t0 = time.monotonic()
-    _folder, rep = run_scenario(
-        point["scenario"], out=out, controller=point["controller"], seed=seed, mode="realtime",
-        net=(point["delay_ms"], point["jitter_ms"], point["loss"]), progress=False,
-        compensation=point["compensation"],
+    scenario = apply_overrides(
+        load_scenario(point["scenario"]), controller=point["controller"], mode="realtime",
+        delay_ms=point["delay_ms"], jitter_ms=point["jitter_ms"], loss=point["loss"],
     )  # fmt: skip
-    col: dict[str, int] = rep.get("collisions") or {}  # type: ignore[assignment]
+    rep = run_scenario(
+        scenario, out=out, seed=seed, progress=False, compensation=point["compensation"]
+    ).report
+    col: dict[str, int] = rep.get("collisions") or {}
     return {
         **point,
         "name": rep.get("scenario"),
@@ -149,7 +153,7 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the sweep, print the table, write JSON and the plot."""
-    from swarm.control.controllers import available_controllers
+    from swarm.control.registry import available_controllers
 
     known = available_controllers()
     controllers = args.controllers or [c for c in ("dipole-flow", "orca") if c in known]

@@ -141,6 +141,7 @@ def run_one(
 ) -> dict[str, Any]:
     """One measurement with ``n`` agent processes; returns the result row."""
     from swarm.transport.zenoh import ZenohOptions, open_transport
+    from swarm.wire import keys
     from swarm.wire import messages as m
 
     if n > 50:
@@ -178,8 +179,8 @@ def run_one(
             )  # fmt: skip
             procs.append(world)
             transport = open_transport(options, "agent")
-            states = transport.subscribe(m.state_key(name), capacity=64)
-            cmds = transport.subscribe(m.cmd_wildcard(name), capacity=100_000)
+            states = transport.subscribe(keys.state_key(name), capacity=64)
+            cmds = transport.subscribe(keys.cmd_wildcard(name), capacity=100_000)
             agents = []
             for k, (start, goal) in enumerate(_slots(n)):
                 argv = [*py, "agent", "--id", f"b{k + 1}", "--start", f"{start[0]},{start[1]}",
@@ -207,7 +208,7 @@ def run_one(
             wall = time.monotonic() - t0
             cpu1 = {p: _cpu_seconds(p) for p in cpu0 if Path(f"/proc/{p}").exists()}
             rss = [_rss_mib(p) for p in pids if p in cpu1]
-            transport.publish(m.control_key(name), m.encode(m.Control("end", "benchmark done")))
+            transport.publish(keys.control_key(name), m.encode(m.Control("end", "benchmark done")))
             world.wait(60)
             report = json.loads((out / "report.json").read_text())
         finally:

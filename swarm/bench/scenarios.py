@@ -1,16 +1,14 @@
 """``swarm bench scenarios``: every scenario x controller x seed through the real runtime.
 
-Each run goes through the real :class:`~world.process.WorldProcess` and
-:class:`~swarm.agent.process.AgentProcess` (``--transport inproc``: :func:`swarm.runtime.inproc.run_inproc`, in
-this process; ``--transport zenoh``: :func:`swarm.runtime.launcher.launch`, one OS process per agent),
-exactly as ``swarm run`` does.
+Each run goes through :func:`swarm.runtime.run.run_scenario`, exactly as ``swarm run`` does:
+the real world and agent code, in this process (``--transport inproc``) or one OS process per
+agent over Zenoh (``--transport zenoh``).
 
 Seeds. The runtime itself is deterministic in lockstep and nothing in it varies with
 ``--seed`` without a network impairment, so the bench varies the *scenario*: seed ``s`` moves
-every start by a uniform random offset in a disc of :data:`START_JITTER` (3 cm), drawn from
-``numpy.random.default_rng(s)`` agent by agent in scenario order (the exact start is kept when
-the moved disc would touch an obstacle or another agent's start disc), and seeds ORCA's
-preferred-velocity nudge (its ``seed`` parameter). Seed 0 is perturbed too.
+every start by a uniform random offset in a disc of :data:`START_JITTER` (3 cm)
+(:func:`swarm.scenario.overrides.perturb_starts`), and seeds ORCA's preferred-velocity nudge
+(its ``seed`` parameter). Seed 0 is perturbed too.
 
 Metrics per run (``DIR/scenarios.json``): arrivals, both collision kinds, the smallest
 surface-to-surface gap, the makespan, the mean time to goal, the mean driven / planned path
@@ -26,13 +24,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +36,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.core.errors import EXIT_OK, InputError
+from swarm.results.record import RunRecord
+from swarm.scenario.overrides import START_JITTER, perturb_starts, scenario_with
+from swarm.scenario.spec import ControllerSpec, Scenario
 
 __all__ = [
     "DEADLOCK_PROGRESS",
@@ -53,8 +52,6 @@ __all__ = [
     "run_one",
 ]
 
-START_JITTER = 0.03
-"""Largest seeded start perturbation [m]."""
 DEADLOCK_PROGRESS = 0.5
 """Path progress [m] an agent must make within the deadlock window."""
 CONTROLLERS = ("dipole-flow", "orca", "flow", "dipole-flow-paper")
@@ -113,37 +110,17 @@ def register(subparsers: Any) -> None:
 
 
 # ----------------------------------------------------------------------------- scenario
-def perturbed_scenario(scenario: Any, seed: int, controller: str) -> Any:
-    """``scenario`` (a :class:`~swarm.scenario.loader.Scenario`) with seeded starts and ``controller``.
-
-    Starts move by at most :data:`START_JITTER` (module docstring); the scenario's controller
-    parameters are kept when it names the same controller; ORCA gets ``seed``.
-    """
-    from swarm.scenario.loader import ControllerSpec, scenario_with
-
-    grid = scenario.load_grid()
-    rng = np.random.default_rng(seed)
-    inflated: dict[float, Any] = {}
-    moved: list[Any] = []
-    for a in scenario.agents:
-        ang = rng.uniform(0.0, 2.0 * math.pi)
-        rad = START_JITTER * math.sqrt(rng.uniform())
-        x = a.start[0] + rad * math.cos(ang)
-        y = a.start[1] + rad * math.sin(ang)
-        free = inflated.setdefault(a.radius, grid.inflate(a.radius)).is_free((x, y))
-        clear = all(
-            math.hypot(x - b.start[0], y - b.start[1]) > a.radius + b.radius
-            for b in [*moved, *scenario.agents[len(moved) + 1 :]]
-            if b.spawn_at == a.spawn_at
-        )
-        moved.append(replace(a, start=(x, y)) if free and clear else a)
+def perturbed_scenario(scenario: Scenario, seed: int, controller: str) -> Scenario:
+    """``scenario`` with the seeded starts of :func:`~swarm.scenario.overrides.perturb_starts`
+    and ``controller``: the scenario's controller parameters are kept when it names the same
+    controller; ORCA gets ``seed``."""
     params: dict[str, Any] = (
         dict(scenario.controller.params) if scenario.controller.name == controller else {}
     )
     if controller == "orca":
         params["seed"] = seed
     return scenario_with(
-        scenario, agents=tuple(moved), controller=ControllerSpec(name=controller, params=params)
+        perturb_starts(scenario, seed), controller=ControllerSpec(name=controller, params=params)
     )
 
 
@@ -233,24 +210,19 @@ def run_metrics(record: Any, deadlock_time: float) -> dict[str, Any]:
 # -------------------------------------------------------------------------------- runs
 def run_one(
     path: str, controller: str, seed: int, transport: str, out: str | None
-) -> tuple[Any, Any]:
-    """One run of the scenario file ``path``: returns ``(record, scenario)``, the
-    :class:`~swarm.results.report.RunRecord` and the perturbed scenario it ran."""
-    from swarm.results.report import annotate_from_scenario
+) -> tuple[RunRecord, Scenario]:
+    """One run of the scenario file ``path`` through :func:`swarm.runtime.run.run_scenario`:
+    returns the record and the perturbed scenario it ran (a process run writes its folder at
+    ``out``; an in-process one writes nothing)."""
+    from swarm.runtime.run import run_scenario
     from swarm.scenario.loader import load_scenario
 
     sc = perturbed_scenario(load_scenario(path), seed, controller)
-    if transport == "inproc":
-        from swarm.runtime.inproc import run_inproc
-
-        record = run_inproc(sc, seed=seed)
-        annotate_from_scenario(record, sc)
-        return record, sc
-    from swarm.runtime.launcher import LaunchOptions, launch, load_record
-
     folder = Path(out or f"runs/bench-scenarios/zenoh/{Path(path).stem}-{controller}-{seed}")
-    launch(sc, LaunchOptions(out=folder, seed=seed, progress=False))
-    return load_record(folder), sc
+    result = run_scenario(
+        sc, out=folder, seed=seed, transport=transport, progress=False, write=False
+    )
+    return result.record, sc
 
 
 def _job(args: tuple[str, str, int, str, str | None, float, bool]) -> dict[str, Any]:
@@ -263,7 +235,7 @@ def _job(args: tuple[str, str, int, str, str | None, float, bool]) -> dict[str, 
     if keep:
         row["_record"] = record
         if out is not None:
-            from swarm.results.report import write_run_folder
+            from swarm.results.folder import write_run_folder
 
             folder = Path(out).parent.parent / "runs" / f"{Path(path).stem}-{controller}-s{seed}"
             write_run_folder(folder, record, sc.load_grid(), plot=False)
@@ -480,7 +452,7 @@ def _seeds(args: argparse.Namespace, controllers: Sequence[str]) -> dict[str, in
 def _replot(runs: list[dict[str, Any]], ctrls: Sequence[str], out: Path) -> None:
     """The per-scenario figures from the seed-0 run folders; a seed-0 run without a folder is
     run again (inproc, deterministic) and must give the same metrics as the stored one."""
-    from swarm.runtime.launcher import load_record
+    from swarm.results.folder import load_record
 
     files = list(dict.fromkeys(r["file"] for r in runs))
     for f in files:
@@ -549,7 +521,7 @@ def combine(
 
 def main(args: argparse.Namespace) -> int:
     """``swarm bench scenarios``."""
-    from swarm.control.controllers import available_controllers
+    from swarm.control.registry import available_controllers
 
     if args.combine:
         combine(args.combine, Path(args.out), args.markdown, plots=not args.no_plots)

@@ -2,13 +2,14 @@
 
 The agent is given by ``--start``/``--goal`` (and ``--id``, ``--radius``, ``--max-speed``), or
 by ``--scenario S.toml --slot auto|N|ID``: one of the scenario's agents, claimed so that
-identical processes (scaled container replicas) pick distinct ones (:mod:`swarm.runtime.slots`).
+identical processes (scaled container replicas) pick distinct ones (:mod:`swarm.agent.slots`).
 Options given explicitly win over the scenario's agent.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 from typing import TYPE_CHECKING, Any
@@ -17,7 +18,7 @@ from swarm.core.errors import EXIT_NOT_ARRIVED, InputError
 
 if TYPE_CHECKING:
     from swarm.agent.process import AgentConfig
-    from swarm.scenario.loader import AgentSpec
+    from swarm.scenario.spec import AgentSpec
 
 __all__ = ["main", "register"]
 
@@ -26,8 +27,6 @@ DEFAULT_MAX_SPEED = 1.0
 
 
 def _pair(text: str) -> tuple[float, float]:
-    from swarm.agent.process import finite_pair
-
     try:
         return finite_pair(text)
     except ValueError as exc:
@@ -36,7 +35,7 @@ def _pair(text: str) -> tuple[float, float]:
 
 def register(subparsers: Any) -> None:
     """Add ``swarm agent`` to ``subparsers``."""
-    from swarm.transport.zenoh import add_name_argument, add_zenoh_arguments
+    from swarm.cli.options import add_name_argument, add_zenoh_arguments
 
     p = subparsers.add_parser(
         "agent",
@@ -111,7 +110,7 @@ def register(subparsers: Any) -> None:
 
 def _check_options(args: argparse.Namespace) -> None:
     """Raise :class:`InputError` for a combination of options that names no agent."""
-    from swarm.wire import messages as m
+    from swarm.wire import keys
 
     if args.scenario is None:
         if args.slot is not None:
@@ -135,8 +134,8 @@ def _check_options(args: argparse.Namespace) -> None:
         )
     try:
         if args.id is not None:
-            m.check_name("--id", args.id)
-        m.check_name("--name", args.name)
+            keys.check_name("--id", args.id)
+        keys.check_name("--name", args.name)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     if args.radius is not None and not args.radius > 0:
@@ -149,7 +148,7 @@ def _check_options(args: argparse.Namespace) -> None:
             "must be > 0", field="--connect-timeout/--world-gone-timeout/--world-timeout/--observe"
         )
     if args.controller:
-        from swarm.control.controllers import available_controllers
+        from swarm.control.registry import available_controllers
 
         if args.controller not in available_controllers():
             raise InputError(
@@ -194,8 +193,10 @@ def main(args: argparse.Namespace) -> int:
     import sys
 
     from swarm.agent.process import AgentProcess, run_agent
-    from swarm.transport.base import ImpairedTransport, NetImpairment, Transport, impairment_rng
-    from swarm.transport.zenoh import RouterUnreachable, open_transport, zenoh_options
+    from swarm.cli.options import zenoh_options
+    from swarm.transport.base import Transport
+    from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
+    from swarm.transport.zenoh import RouterUnreachable, open_transport
 
     _check_options(args)
     try:
@@ -205,7 +206,7 @@ def main(args: argparse.Namespace) -> int:
     scenario = None
     slot = args.slot or os.environ.get("SWARM_SLOT") or "auto"
     if args.scenario is not None:
-        from swarm.runtime.slots import pick_slot
+        from swarm.agent.slots import pick_slot
         from swarm.scenario.loader import load_scenario
 
         # The world checks starts and goals against the map; the agent gets the map from it.
@@ -238,7 +239,7 @@ def main(args: argparse.Namespace) -> int:
             config = _config(args, None, args.connect_timeout)
             transport = wrap(open_transport(options, "agent"), config.id)
             return run_agent(AgentProcess(config, transport), lambda: stop["flag"])
-        from swarm.runtime.slots import run_slot_agent
+        from swarm.agent.slots import run_slot_agent
 
         def make_agent(spec: AgentSpec, transport: Transport, timeout: float) -> AgentProcess:
             config = _config(args, spec, timeout)
@@ -257,3 +258,14 @@ def main(args: argparse.Namespace) -> int:
     except RouterUnreachable as exc:  # for an agent: "could not arrive", not bad input
         print(f"swarm agent: {exc}", file=sys.stderr)
         return EXIT_NOT_ARRIVED
+
+
+def finite_pair(text: str) -> tuple[float, float]:
+    """Parse ``"X,Y"`` [m] into two finite floats; ``ValueError`` otherwise."""
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise ValueError(f"expected X,Y, got {text!r}")
+    x, y = float(parts[0]), float(parts[1])
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"expected finite X,Y, got {text!r}")
+    return (x, y)

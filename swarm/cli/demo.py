@@ -34,25 +34,26 @@ def main(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from swarm.cli.run import run_scenario
     from swarm.results.plotting import save_side_by_side
     from swarm.results.report import summary_table
-    from swarm.runtime.launcher import load_record
+    from swarm.runtime.run import run_scenario
     from swarm.scenario.loader import load_scenario
+    from swarm.scenario.overrides import apply_overrides
 
     out = Path(args.out)
     console = Console()
+    scenario = load_scenario(args.scenario)
     records = []
     for name in CONTROLLERS:
         try:
-            folder, report = run_scenario(args.scenario, out=out / name, controller=name)
+            result = run_scenario(apply_overrides(scenario, controller=name), out=out / name)
         except RuntimeError as exc:
             print(f"swarm demo: {exc}", file=sys.stderr)
             return EXIT_INTERNAL
-        console.print(summary_table(report))
-        console.print(f"run folder: {folder}")
-        records.append(load_record(folder))
-    grid = load_scenario(args.scenario).load_grid()
+        console.print(summary_table(result.report))
+        console.print(f"run folder: {result.folder}")
+        records.append(result.record)
+    grid = scenario.load_grid()
     fig = save_side_by_side(
         out / "fig2.png", grid, records, titles=["flow field alone", "dipole flow field"]
     )

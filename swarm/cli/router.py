@@ -24,7 +24,8 @@ __all__ = ["main", "register"]
 
 def register(subparsers: Any) -> None:
     """Add ``swarm router`` to ``subparsers``."""
-    from swarm.transport.zenoh import DEFAULT_ROUTER_ENDPOINT, add_zenoh_arguments
+    from swarm.cli.options import add_zenoh_arguments
+    from swarm.transport.zenoh import DEFAULT_ROUTER_ENDPOINT
 
     p = subparsers.add_parser(
         "router",
@@ -46,12 +47,8 @@ def register(subparsers: Any) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Serve as a router until a signal stops it; exit 0 (2 for a bad option or endpoint)."""
-    from swarm.transport.zenoh import (
-        DEFAULT_ROUTER_ENDPOINT,
-        ZenohOptions,
-        open_session,
-        zenoh_options,
-    )
+    from swarm.cli.options import zenoh_options
+    from swarm.transport.zenoh import DEFAULT_ROUTER_ENDPOINT, ZenohOptions, open_session
 
     opts = zenoh_options(args)
     opts = ZenohOptions(**{**opts.__dict__, "mode": "router"})

@@ -14,7 +14,7 @@ __all__ = ["main", "register"]
 
 def register(subparsers: Any) -> None:
     """Add ``swarm world`` to ``subparsers``."""
-    from swarm.transport.zenoh import add_name_argument, add_zenoh_arguments
+    from swarm.cli.options import add_name_argument, add_zenoh_arguments
 
     p = subparsers.add_parser(
         "world",
@@ -57,23 +57,24 @@ def register(subparsers: Any) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Serve the world of ``args`` until it ends or a signal stops it."""
-    from swarm.transport.zenoh import open_transport, zenoh_options
-    from swarm.wire import messages as m
+    from swarm.cli.options import zenoh_options
+    from swarm.transport.zenoh import open_transport
+    from swarm.wire import keys
     from world.process import WorldConfig, WorldProcess, serve
 
     try:
-        m.check_name("--name", args.name)
+        keys.check_name("--name", args.name)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     scenario = None
     if args.scenario:
-        from swarm.runtime.inproc import world_config
-        from swarm.scenario.loader import apply_overrides, load_scenario
+        from swarm.scenario.loader import load_scenario
+        from swarm.scenario.overrides import apply_overrides
 
         scenario = apply_overrides(
             load_scenario(args.scenario), controller=args.controller, mode=args.clock
         )
-        config = world_config(
+        config = WorldConfig.from_scenario(
             scenario, seed=args.seed, transport=args.transport_label, name=args.name
         )
     else:
@@ -111,7 +112,8 @@ def main(args: argparse.Namespace) -> int:
     finally:
         process.close()
     if args.out:
-        from swarm.results.report import annotate_from_scenario, write_run_folder
+        from swarm.results.folder import write_run_folder
+        from swarm.results.report import annotate_from_scenario
 
         if scenario is not None:
             annotate_from_scenario(record, scenario)

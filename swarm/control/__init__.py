@@ -1,1 +1,3 @@
-"""Control: agent state and neighbour types, the fields (numpy reference + numba kernels), the safety filter, the controllers and their registry. Pure computation: no transport, physics or plotting."""
+"""Control: agent state and neighbour types, the fields (numpy reference + numba kernels), the
+safety filter, the controllers and their registry. Pure computation: no transport, physics or
+plotting."""

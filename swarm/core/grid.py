@@ -172,6 +172,18 @@ class OccupancyGrid:
         self._cache[key] = grid
         return grid
 
+    def subdivide(self, k: int) -> OccupancyGrid:
+        """This grid with every cell split into ``k x k`` cells of ``resolution / k`` [m]; same
+        origin and extent, same blocked area. Lets a disc robot of radius < half a cell use a
+        one-cell aisle, which exact inflation of the coarse grid closes (its cells touch the
+        walls)."""
+        if k < 1:
+            raise ValueError(f"subdivide must be >= 1, got {k}")
+        if k == 1:
+            return self
+        fine = np.repeat(np.repeat(self.occupied, k, axis=0), k, axis=1)
+        return OccupancyGrid(fine, self.resolution / k, self.origin, self.source)
+
     @cached_property
     def clearance(self) -> NDArray[np.float64]:
         """``(H, W)`` distance [m] from each cell centre to the nearest blocked cell centre or to

@@ -26,9 +26,9 @@ One validating loader, :func:`load_map`, chooses the format by the file suffix:
   ``occupied[H - 1 - r, c]``; with ``resolution=1`` and no origin it is the square
   ``[c, c+1] x [H-r-1, H-r]`` (CONTRACT.md). ``resolution`` defaults to 1.0 m/cell.
 
-Every failure raises :class:`~swarm.core.grid.MapError` (an :class:`~swarm.core.errors.InputError`) whose
-message names the file, the field where there is one, and the problem. A map without a single
-free cell is an error.
+Every failure raises :class:`~swarm.core.grid.MapError` (an
+:class:`~swarm.core.errors.InputError`) whose message names the file, the field where there is
+one, and the problem. A map without a single free cell is an error.
 
 Pure: numpy, Pillow and PyYAML only.
 """

@@ -1,1 +1,2 @@
-"""Run results: the record of a run, report.json and the summary table, the run folder, the figures."""
+"""Run results: the record of a run, report.json and the summary table, the run folder, the
+figures."""

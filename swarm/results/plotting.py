@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from swarm.core.grid import OccupancyGrid
-from swarm.results.report import RunRecord
+from swarm.results.record import RunRecord
 
 __all__ = ["agent_colour", "plot_run", "save_run_plot", "save_side_by_side"]
 

@@ -1,16 +1,7 @@
-"""The outcome of a run and the run folder (CONTRACT.md "The run folder").
+"""``report.json`` and the summary table of a run (``docs/contract.md`` "The run folder").
 
-The world process fills a :class:`RunRecord` while it runs (it owns the physics and so the
-trajectories, contacts and separations); the launcher adds what only it knows (agent pids, the
-statuses of agents it killed on purpose) and calls :func:`write_run_folder`.
-
-Optional ``RunRecord.extra`` entries that the report and the plot use when present:
-
-* ``"radii"``: ``{id: radius [m]}``, ``"starts"`` / ``"goals"``: ``{id: [x, y]}`` [m, world
-  frame] (:func:`annotate_from_scenario` fills all three from the scenario);
-* ``"collision_points"``: ``[[x, y], ...]`` [m, world frame], where contacts began.
-
-Every other JSON-serialisable entry of ``extra`` is copied into ``report.json`` under ``"extra"``.
+The record itself is :class:`~swarm.results.record.RunRecord`; the folder is written by
+:mod:`swarm.results.folder`.
 """
 
 from __future__ import annotations
@@ -18,110 +9,22 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarm.core.errors import InputError
+from swarm.results.record import RunRecord, driven_lengths
 
 if TYPE_CHECKING:
     from rich.table import Table
 
-    from swarm.core.grid import OccupancyGrid
-    from swarm.scenario.loader import Scenario
+    from swarm.scenario.spec import Scenario
 
-__all__ = [
-    "CSV_HEADER",
-    "REPORT_FILE",
-    "TRAJECTORIES_CSV",
-    "TRAJECTORIES_PNG",
-    "AgentOutcome",
-    "AgentStatus",
-    "RunRecord",
-    "annotate_from_scenario",
-    "driven_lengths",
-    "load_report",
-    "report_dict",
-    "summary_table",
-    "write_run_folder",
-    "write_trajectories_csv",
-]
-
-AgentStatus = Literal["arrived", "timeout", "failed", "lost", "no_path", "refused", "running"]
+__all__ = ["REPORT_FILE", "annotate_from_scenario", "load_report", "report_dict", "summary_table"]
 
 REPORT_FILE = "report.json"
-TRAJECTORIES_CSV = "trajectories.csv"
-TRAJECTORIES_PNG = "trajectories.png"
-CSV_HEADER = "t,id,x,y,vx,vy"
-
-
-@dataclass
-class AgentOutcome:
-    """One agent's outcome. Lengths [m], times [s, simulated]."""
-
-    id: str
-    pid: int | None = None
-    status: AgentStatus = "running"
-    time_to_goal: float | None = None  # simulated time from its spawn to its arrival
-    spawn_time: float | None = None
-    path_length: float = 0.0  # driven
-    planned_length: float | None = None  # Theta* length reported by the agent
-    collisions: int = 0
-    reason: str | None = None  # why it failed / was refused / was lost
-
-    @property
-    def arrived(self) -> bool:
-        return self.status == "arrived"
-
-
-@dataclass
-class RunRecord:
-    """Everything a finished run produced, before it is written to disk.
-
-    ``trajectories`` rows are ``(t, agent_index, x, y, vx, vy)`` with ``agent_index`` into
-    ``agent_ids``; one row per agent per state broadcast.
-    """
-
-    scenario: str
-    controller: str
-    transport: str
-    seed: int
-    mode: str
-    sim_time: float = 0.0
-    wall_time: float = 0.0
-    agents: list[AgentOutcome] = field(default_factory=list)
-    collisions_agent_agent: int = 0
-    collisions_agent_obstacle: int = 0
-    min_separation: float = float("inf")
-    trajectories: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 6)))
-    agent_ids: list[str] = field(default_factory=list)
-    planned_paths: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    extra: dict[str, object] = field(default_factory=dict)
-
-
-# ------------------------------------------------------------------------------ computations
-
-
-def driven_lengths(record: RunRecord) -> dict[str, float]:
-    """Driven path length [m] of every agent in ``record.agent_ids``, summed over consecutive
-    broadcasts of its trajectory (0.0 for an agent with fewer than two samples)."""
-    out = {agent_id: 0.0 for agent_id in record.agent_ids}
-    traj = np.asarray(record.trajectories, dtype=np.float64).reshape(-1, 6)
-    if len(traj) < 2 or not record.agent_ids:
-        return out
-    order = np.lexsort((traj[:, 0], traj[:, 1]))  # by agent, then time
-    t = traj[order]
-    same = t[1:, 1] == t[:-1, 1]
-    step = np.hypot(np.diff(t[:, 2]), np.diff(t[:, 3]))
-    idx = t[1:, 1].astype(np.int64)
-    valid = same & (idx >= 0) & (idx < len(record.agent_ids))
-    sums = np.bincount(idx[valid], weights=step[valid], minlength=len(record.agent_ids))
-    for i, agent_id in enumerate(record.agent_ids):
-        out[agent_id] = float(sums[i])
-    return out
 
 
 def _success(record: RunRecord) -> bool:
@@ -227,46 +130,6 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
         "reasons": {a.id: a.reason for a in record.agents if not a.arrived and a.reason},
         "extra": extra,
     }
-
-
-# ---------------------------------------------------------------------------------- writing
-
-
-def write_trajectories_csv(path: Path, record: RunRecord) -> Path:
-    """Write ``t,id,x,y,vx,vy`` [s, -, m, m, m/s, m/s], one row per agent per broadcast, in
-    time order. Returns ``path``."""
-    traj = np.asarray(record.trajectories, dtype=np.float64).reshape(-1, 6)
-    order = np.lexsort((traj[:, 1], traj[:, 0]))  # by time, then agent
-    ids = record.agent_ids
-    lines = [CSV_HEADER]
-    for row in traj[order]:
-        k = int(row[1])
-        agent_id = ids[k] if 0 <= k < len(ids) else str(k)
-        lines.append(f"{row[0]:.6g},{agent_id},{row[2]:.6f},{row[3]:.6f},{row[4]:.6f},{row[5]:.6f}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
-
-
-def write_run_folder(
-    out: Path, record: RunRecord, grid: OccupancyGrid | None, *, plot: bool = True
-) -> Path:
-    """Write the run folder: ``report.json``, ``trajectories.csv`` and (when ``plot``)
-    ``trajectories.png`` of the map ``grid`` (``None``: trajectories without a map).
-
-    Creates ``out`` if needed and returns it.
-    """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    report = report_dict(record)
-    (out / REPORT_FILE).write_text(
-        json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8"
-    )
-    write_trajectories_csv(out / TRAJECTORIES_CSV, record)
-    if plot:
-        from swarm.results.plotting import save_run_plot
-
-        save_run_plot(out / TRAJECTORIES_PNG, grid, record)
-    return out
 
 
 def load_report(run_dir: str | Path) -> dict[str, Any]:

@@ -1,1 +1,2 @@
-"""The runtime on top of world and agent: the launcher, the in-process runner, scenario slots and the one function that runs a scenario."""
+"""The runtime on top of world and agent: the launcher, the in-process runner and the one
+function that runs a scenario (:func:`swarm.runtime.run.run_scenario`)."""

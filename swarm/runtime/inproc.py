@@ -11,55 +11,16 @@ mode the outcome is identical to a Zenoh run of the same scenario and seed.
 from __future__ import annotations
 
 from swarm.agent.process import AgentConfig, AgentProcess
-from swarm.results.report import RunRecord
-from swarm.scenario.loader import AgentSpec, Scenario
-from swarm.transport.base import (
-    ImpairedTransport,
-    InProcBus,
-    NetImpairment,
-    Transport,
-    impairment_rng,
-)
+from swarm.results.record import RunRecord
+from swarm.scenario.spec import Scenario
+from swarm.transport.base import Transport
+from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
+from swarm.transport.inproc import InProcBus
+from swarm.wire import keys
 from swarm.wire import messages as m
 from world.process import WorldConfig, WorldProcess
 
-__all__ = ["agent_config", "run_inproc", "world_config"]
-
-
-def world_config(scenario: Scenario, *, seed: int, transport: str, name: str) -> WorldConfig:
-    """The :class:`WorldConfig` of ``scenario`` (overrides already applied)."""
-    w = scenario.world
-    return WorldConfig(
-        grid=scenario.load_grid(),
-        name=name,
-        scenario=scenario.name,
-        dt=w.dt,
-        rate=w.rate,
-        time_limit=w.time_limit,
-        mode=w.mode,
-        realtime_factor=w.realtime_factor,
-        schedule=tuple(scenario.agents),
-        controller=scenario.controller.name,
-        params=dict(scenario.controller.params),
-        seed=seed,
-        transport=transport,
-    )
-
-
-def agent_config(
-    spec: AgentSpec, *, world: str, pid: int | None = None, compensation: bool = True
-) -> AgentConfig:
-    """The :class:`AgentConfig` of one scenario agent (its controller comes from the world)."""
-    return AgentConfig(
-        compensation=compensation,
-        id=spec.id,
-        start=spec.start,
-        goal=spec.goal,
-        radius=spec.radius,
-        max_speed=spec.max_speed,
-        world=world,
-        pid=pid,
-    )
+__all__ = ["run_inproc"]
 
 
 def run_inproc(
@@ -71,10 +32,11 @@ def run_inproc(
     :class:`~swarm.transport.base.ImpairedTransport` (seeded by ``seed`` and the agent id)."""
     bus = InProcBus()
     world = WorldProcess(
-        world_config(scenario, seed=seed, transport="inproc", name=name), bus.endpoint()
+        WorldConfig.from_scenario(scenario, seed=seed, transport="inproc", name=name),
+        bus.endpoint(),
     )
     driver = bus.endpoint()
-    events = driver.subscribe(m.events_key(name), capacity=100_000)
+    events = driver.subscribe(keys.events_key(name), capacity=100_000)
     specs = {a.id: a for a in scenario.agents}
     net = scenario.network
     impairment = NetImpairment(net.delay_ms, net.jitter_ms, net.loss)
@@ -93,7 +55,9 @@ def run_inproc(
                             endpoint, impairment, impairment_rng(seed, ev.agent)
                         )
                     agents[ev.agent] = AgentProcess(
-                        agent_config(specs[ev.agent], world=name, compensation=compensation),
+                        AgentConfig.from_spec(
+                            specs[ev.agent], world=name, compensation=compensation
+                        ),
                         endpoint,
                     )
                 elif ev.detail == "fail" and ev.agent in agents:

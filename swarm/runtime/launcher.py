@@ -15,7 +15,6 @@ then killed, by its pid. Logs of every child go to ``DIR/logs/<name>.log``.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
 import socket
@@ -26,13 +25,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
-import numpy as np
-
-from swarm.results.report import AgentOutcome, RunRecord, load_report
-from swarm.scenario.loader import AgentSpec, Scenario
+from swarm.results.report import load_report
+from swarm.scenario.spec import AgentSpec, Scenario
+from swarm.wire import keys
 from swarm.wire import messages as m
 
-__all__ = ["Children", "LaunchOptions", "free_port", "launch", "load_record"]
+__all__ = ["Children", "LaunchOptions", "free_port", "launch"]
 
 
 def free_port() -> int:
@@ -185,9 +183,9 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
 
         warm_caches(options.controller or scenario.controller.name)
         transport = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
-        events = transport.subscribe(m.events_key(world), capacity=100_000)
-        states = transport.subscribe(m.state_key(world), capacity=2)
-        alive = transport.subscribe_liveliness(m.world_alive_key(world), history=True)
+        events = transport.subscribe(keys.events_key(world), capacity=100_000)
+        states = transport.subscribe(keys.state_key(world), capacity=2)
+        alive = transport.subscribe_liveliness(keys.world_alive_key(world), history=True)
         deadline = time.monotonic() + options.world_start_timeout
         up = False
         while not up:
@@ -280,46 +278,3 @@ class _Progress:
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
             self._bar.stop()  # type: ignore[attr-defined]
-
-
-def load_record(out: Path) -> RunRecord:
-    """Rebuild a :class:`RunRecord` from a run folder (for plots after a process run)."""
-    rep = load_report(out)
-    agents = [
-        AgentOutcome(
-            id=a["id"], pid=a.get("pid"), status=a["status"], time_to_goal=a.get("time_to_goal"),
-            spawn_time=a.get("spawn_time"), path_length=a.get("path_length") or 0.0,
-            planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
-            reason=a.get("reason"),
-        )
-        for a in rep["agents"]
-    ]  # fmt: skip
-    ids: list[str] = []
-    rows: list[list[float]] = []
-    csv = (Path(out) / "trajectories.csv").read_text().splitlines()[1:]
-    index: dict[str, int] = {}
-    for line in csv:
-        t, agent_id, x, y, vx, vy = line.split(",")
-        if agent_id not in index:
-            index[agent_id] = len(ids)
-            ids.append(agent_id)
-        rows.append([float(t), index[agent_id], float(x), float(y), float(vx), float(vy)])
-    extra = dict(rep.get("extra") or {})
-    paths = {k: np.asarray(v, dtype=np.float64) for k, v in
-             dict(extra.get("planned_paths") or {}).items()}  # fmt: skip
-    col = rep.get("collisions") or {}
-    return RunRecord(
-        scenario=rep["scenario"], controller=rep["controller"], transport=rep["transport"],
-        seed=rep["seed"], mode=rep.get("mode", ""), sim_time=rep["sim_time"],
-        wall_time=rep["wall_time"], agents=agents,
-        collisions_agent_agent=col.get("agent_agent", 0),
-        collisions_agent_obstacle=col.get("agent_obstacle", 0),
-        min_separation=rep["min_separation"] if rep["min_separation"] is not None else np.inf,
-        trajectories=np.array(rows) if rows else np.zeros((0, 6)), agent_ids=ids,
-        planned_paths=paths, extra=extra,
-    )  # fmt: skip
-
-
-def dump_json(path: Path, data: object) -> None:
-    """Write ``data`` as indented JSON."""
-    path.write_text(json.dumps(data, indent=2) + "\n")

@@ -22,7 +22,8 @@ def warm_caches(controller: str = "dipole-flow") -> float:
     here only costs the agents their own compile, so it is reported on stderr and ignored."""
     t0 = time.perf_counter()
     try:
-        from swarm.control.controllers import AgentState, Neighbours, make_controller
+        from swarm.control.registry import make_controller
+        from swarm.control.state import AgentState, Neighbours
         from swarm.core.grid import OccupancyGrid
         from swarm.planning.thetastar import plan
 

@@ -1,4 +1,4 @@
-"""Scenario files (TOML): the one validating loader (CONTRACT.md "Scenario file").
+"""Scenario files (TOML): the one validating loader (``docs/contract.md`` "Scenario file").
 
 Data types are fixed here so that the launcher, the world and the agents agree on them; the
 loader fills them.
@@ -44,129 +44,26 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from swarm.core.errors import InputError
+from swarm.core.grid import OccupancyGrid
+from swarm.scenario.groups import parse_group
+from swarm.scenario.reader import AgentDraft, TableReader, body, kind_of
+from swarm.scenario.spec import (
+    CLOCK_MODES,
+    AgentSpec,
+    ControllerSpec,
+    NetworkSpec,
+    Scenario,
+    WorldSpec,
+)
 
-if TYPE_CHECKING:
-    from swarm.core.grid import OccupancyGrid
-
-__all__ = [
-    "DEFAULT_AGENT_RADIUS",
-    "DEFAULT_MAX_SPEED",
-    "GROUP_KINDS",
-    "MODES",
-    "AgentSpec",
-    "ControllerSpec",
-    "NetworkSpec",
-    "Scenario",
-    "WorldSpec",
-    "apply_overrides",
-    "check_positions",
-    "circle_positions",
-    "load_scenario",
-    "parse_scenario",
-    "scenario_with",
-    "subdivide_grid",
-    "swap_positions",
-]
-
-DEFAULT_AGENT_RADIUS = 0.3
-DEFAULT_MAX_SPEED = 1.0
-MODES = ("lockstep", "realtime")
-GROUP_KINDS = ("circle", "line", "swap")
-IMAGE_SUFFIXES = (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff", ".gif")
-
-
-@dataclass(frozen=True)
-class AgentSpec:
-    """One agent. Positions [m, world frame], radius [m], speed [m/s], times [s, simulated]."""
-
-    id: str
-    start: tuple[float, float]
-    goal: tuple[float, float]
-    radius: float = 0.3
-    max_speed: float = 1.0
-    spawn_at: float = 0.0
-    fail_at: float | None = None
-
-
-@dataclass(frozen=True)
-class WorldSpec:
-    """The world's clock. ``dt`` physics step [s]; ``rate`` state broadcasts [Hz];
-    ``time_limit`` [s, simulated]; ``mode`` "lockstep" or "realtime"."""
-
-    dt: float = 0.01
-    rate: float = 20.0
-    time_limit: float = 120.0
-    mode: str = "lockstep"
-    realtime_factor: float = 1.0
-
-
-@dataclass(frozen=True)
-class NetworkSpec:
-    """Injected receive-side impairment of every message an agent receives."""
-
-    delay_ms: float = 0.0
-    jitter_ms: float = 0.0
-    loss: float = 0.0
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    name: str = "dipole-flow"
-    params: dict[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A loaded, validated scenario. ``map_file`` is absolute; ``source`` is the TOML path."""
-
-    name: str
-    source: Path
-    map_file: Path
-    resolution: float | None
-    world: WorldSpec
-    controller: ControllerSpec
-    agents: tuple[AgentSpec, ...]
-    network: NetworkSpec = NetworkSpec()
-    origins: tuple[str, ...] = ()
-    """Per agent, where it was defined ("agents[3]" or "groups[1]"), for error messages."""
-    subdivide: int = 1
-    """``[map] subdivide = k`` (extension): every map cell is split into ``k x k`` cells of
-    ``resolution / k`` [m] before use; the map's extent in metres is unchanged."""
-    _grid_cache: dict[str, OccupancyGrid] = field(
-        default_factory=dict, init=False, repr=False, compare=False
-    )
-
-    def load_grid(self) -> OccupancyGrid:
-        """The scenario's map as an :class:`~swarm.core.grid.OccupancyGrid` (loaded once, cached).
-
-        Raises :class:`~swarm.core.errors.InputError` naming ``map.file`` when the map cannot be read.
-        """
-        cached = self._grid_cache.get("grid")
-        if cached is not None:
-            return cached
-        grid = _read_map(self.map_file, self.resolution, self.source)
-        if self.subdivide > 1:
-            grid = subdivide_grid(grid, self.subdivide)
-        self._grid_cache["grid"] = grid
-        return grid
-
-    def agent(self, agent_id: str) -> AgentSpec:
-        """The agent with ``agent_id``; ``KeyError`` if there is none."""
-        for spec in self.agents:
-            if spec.id == agent_id:
-                return spec
-        raise KeyError(agent_id)
-
-
-# ---------------------------------------------------------------------------------- loading
+__all__ = ["check_positions", "load_scenario", "parse_scenario"]
 
 
 def load_scenario(path: str | Path, *, check_map: bool = True) -> Scenario:
@@ -211,7 +108,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
     :func:`check_positions`). ``shown`` is how the file is named in error messages (default:
     ``str(source)``).
     """
-    r = _Reader(shown if shown is not None else str(source))
+    r = TableReader(shown if shown is not None else str(source))
     r.keys(data, "", _TOP_KEYS)
 
     name = r.string(data, "name", "name", default=source.stem)
@@ -225,9 +122,11 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
 
     explicit = r.array_of_tables(data, "agents")
     groups = r.array_of_tables(data, "groups")
-    drafts: list[_Draft] = [_parse_agent(r, tbl, f"agents[{i}]") for i, tbl in enumerate(explicit)]
+    drafts: list[AgentDraft] = [
+        _parse_agent(r, tbl, f"agents[{i}]") for i, tbl in enumerate(explicit)
+    ]
     for g, tbl in enumerate(groups):
-        drafts.extend(_parse_group(r, tbl, f"groups[{g}]"))
+        drafts.extend(parse_group(r, tbl, f"groups[{g}]"))
 
     agents: list[AgentSpec] = []
     where: dict[str, str] = {}
@@ -309,231 +208,16 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
             )
 
 
-def subdivide_grid(grid: OccupancyGrid, k: int) -> OccupancyGrid:
-    """``grid`` with every cell split into ``k x k`` cells of ``grid.resolution / k`` [m]; same
-    origin and extent, same blocked area. Lets a disc robot of radius < half a cell use a one-cell
-    aisle, which exact inflation of the coarse grid closes (its cells touch the walls)."""
-    from swarm.core.grid import OccupancyGrid
-
-    if k < 1:
-        raise ValueError(f"subdivide must be >= 1, got {k}")
-    if k == 1:
-        return grid
-    fine = np.repeat(np.repeat(grid.occupied, k, axis=0), k, axis=1)
-    return OccupancyGrid(fine, grid.resolution / k, grid.origin, grid.source)
-
-
-def scenario_with(scenario: Scenario, **changes: Any) -> Scenario:
-    """A copy of ``scenario`` with fields replaced (``dataclasses.replace``); the grid cache is
-    kept when the map stays the same."""
-    new = replace(scenario, **changes)
-    same_map = (new.map_file, new.resolution, new.subdivide) == (
-        scenario.map_file,
-        scenario.resolution,
-        scenario.subdivide,
-    )
-    if same_map:
-        new._grid_cache.update(scenario._grid_cache)
-    return new
-
-
-def apply_overrides(
-    scenario: Scenario,
-    *,
-    controller: str | None = None,
-    mode: str | None = None,
-    delay_ms: float | None = None,
-    jitter_ms: float | None = None,
-    loss: float | None = None,
-) -> Scenario:
-    """Apply command-line overrides (``--controller``, ``--mode``, ``--net-delay``,
-    ``--net-jitter``, ``--net-loss``); ``None`` keeps the scenario's value.
-
-    Raises :class:`InputError` naming the option for a bad value. Changing the controller drops
-    the scenario's controller parameters only when the name differs (they belong to the other
-    controller).
-    """
-    ctrl = scenario.controller
-    if controller is not None and controller != ctrl.name:
-        if not controller.strip():
-            raise InputError("must not be empty", field="--controller", fix="name a controller")
-        ctrl = ControllerSpec(name=controller, params={})
-    world = scenario.world
-    if mode is not None:
-        if mode not in MODES:
-            raise InputError(
-                f"unknown mode {mode!r}", field="--mode", fix=f"use one of {', '.join(MODES)}"
-            )
-        world = replace(world, mode=mode)
-    net = scenario.network
-    if delay_ms is not None:
-        _check_opt(delay_ms, "--net-delay", "a delay >= 0 in milliseconds", lo=0.0)
-        net = replace(net, delay_ms=float(delay_ms))
-    if jitter_ms is not None:
-        _check_opt(jitter_ms, "--net-jitter", "a jitter >= 0 in milliseconds", lo=0.0)
-        net = replace(net, jitter_ms=float(jitter_ms))
-    if loss is not None:
-        _check_opt(loss, "--net-loss", "a probability in [0, 1]", lo=0.0, hi=1.0)
-        net = replace(net, loss=float(loss))
-    return scenario_with(scenario, controller=ctrl, world=world, network=net)
-
-
-# ---------------------------------------------------------------------------------- internals
-
 _TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network")
 _MAP_KEYS = ("file", "resolution", "subdivide")
 _WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor")
 _NETWORK_KEYS = ("delay_ms", "jitter_ms", "loss")
 _AGENT_KEYS = ("id", "start", "goal", "radius", "max_speed", "spawn_at", "fail_at")
-_GROUP_COMMON = ("kind", "count", "agent_radius", "max_speed", "spawn_at")
-_GROUP_KEYS: dict[str, tuple[str, ...]] = {
-    "circle": (*_GROUP_COMMON, "center", "radius", "phase"),
-    "line": (*_GROUP_COMMON, "starts", "goals"),
-    "swap": (*_GROUP_COMMON, "ends", "spacing"),
-}
 
 
-@dataclass
-class _Draft:
-    """An agent before its default id is known; ``origin`` names where it came from."""
-
-    id: str | None
-    start: tuple[float, float]
-    goal: tuple[float, float]
-    radius: float
-    max_speed: float
-    spawn_at: float
-    fail_at: float | None
-    origin: str  # "agents[3]" or "groups[1] (agent 4 of 8)"
-    explicit: bool
-
-    def field_of(self, key: str) -> str:
-        return f"{self.origin}.{key}" if self.explicit else self.origin
-
-
-class _Reader:
-    """Typed access to TOML values that raises InputError naming the file and the field."""
-
-    def __init__(self, shown: str) -> None:
-        self.shown = shown
-
-    def error(self, fld: str, message: str, fix: str | None = None) -> InputError:
-        return InputError(message, file=self.shown, field=fld or None, fix=fix)
-
-    def keys(self, table: Mapping[str, Any], prefix: str, known: Iterable[str]) -> None:
-        known = tuple(known)
-        for key in table:
-            if key in known:
-                continue
-            fld = f"{prefix}.{key}" if prefix else key
-            close = difflib.get_close_matches(key, known, n=1, cutoff=0.5)
-            listing = f"known keys here: {', '.join(known)}"
-            fix = f"did you mean {close[0]!r}?" if close else listing
-            raise self.error(fld, "unknown key", fix)
-
-    def table(self, data: Mapping[str, Any], key: str) -> Mapping[str, Any]:
-        value = data.get(key, {})
-        if not isinstance(value, Mapping):
-            raise self.error(key, f"must be a table, got {_kind(value)}", f"write it as [{key}]")
-        return value
-
-    def array_of_tables(self, data: Mapping[str, Any], key: str) -> list[Mapping[str, Any]]:
-        value = data.get(key, [])
-        if isinstance(value, Mapping) or not isinstance(value, list):
-            raise self.error(
-                key, f"must be an array of tables, got {_kind(value)}", f"write each as [[{key}]]"
-            )
-        for i, item in enumerate(value):
-            if not isinstance(item, Mapping):
-                raise self.error(f"{key}[{i}]", f"must be a table, got {_kind(item)}")
-        return list(value)
-
-    def string(self, tbl: Mapping[str, Any], key: str, fld: str, *, default: str) -> str:
-        value = tbl.get(key, default)
-        if not isinstance(value, str):
-            raise self.error(fld, f"must be a string, got {_kind(value)}", f'write {key} = "..."')
-        return value
-
-    def number(
-        self,
-        tbl: Mapping[str, Any],
-        key: str,
-        fld: str,
-        *,
-        default: float | None = None,
-        lo: float | None = None,
-        hi: float | None = None,
-        lo_open: bool = False,
-        what: str = "a number",
-    ) -> float:
-        if key not in tbl:
-            if default is None:
-                raise self.error(fld, "is required", f"add {key} = <{what}>")
-            return default
-        value = tbl[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(fld, f"must be {what}, got {_kind(value)}", f"write {key} = <{what}>")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self.error(fld, f"must be finite, got {value!r}", f"write {key} = <{what}>")
-        if (lo is not None and (x < lo or (lo_open and x == lo))) or (hi is not None and x > hi):
-            raise self.error(fld, f"must be {what}, got {value!r}", f"write {key} = <{what}>")
-        return x
-
-    def integer(self, tbl: Mapping[str, Any], key: str, fld: str, *, lo: int) -> int:
-        if key not in tbl:
-            raise self.error(fld, "is required", f"add {key} = <an integer >= {lo}>")
-        value = tbl[key]
-        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-            raise self.error(
-                fld, f"must be an integer >= {lo}, got {value!r}", f"write {key} = <integer>"
-            )
-        return int(value)
-
-    def point(self, tbl: Mapping[str, Any], key: str, fld: str) -> tuple[float, float]:
-        if key not in tbl:
-            raise self.error(fld, "is required", f"add {key} = [x, y] in metres")
-        value = tbl[key]
-        if (
-            not isinstance(value, list)
-            or len(value) != 2
-            or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)
-            or not all(math.isfinite(float(v)) for v in value)
-        ):
-            raise self.error(
-                fld,
-                f"must be a point [x, y] of two numbers [m], got {value!r}",
-                f"write {key} = [x, y]",
-            )
-        return (float(value[0]), float(value[1]))
-
-    def segment(
-        self, tbl: Mapping[str, Any], key: str, fld: str
-    ) -> tuple[tuple[float, float], tuple[float, float]]:
-        value = tbl.get(key)
-        if not isinstance(value, list) or len(value) != 2:
-            raise self.error(
-                fld,
-                f"must be two points [[x0, y0], [x1, y1]] [m], got {value!r}",
-                f"write {key} = [[x0, y0], [x1, y1]]",
-            )
-        pair = {"a": value[0], "b": value[1]}
-        return self.point(pair, "a", f"{fld}[0]"), self.point(pair, "b", f"{fld}[1]")
-
-
-def _kind(value: object) -> str:
-    if isinstance(value, bool):
-        return f"a boolean ({str(value).lower()})"
-    if isinstance(value, str):
-        return f"a string ({value!r})"
-    if isinstance(value, Mapping):
-        return "a table"
-    if isinstance(value, list):
-        return "an array"
-    return f"{type(value).__name__} ({value!r})"
-
-
-def _parse_map(r: _Reader, data: Mapping[str, Any], source: Path) -> tuple[Path, float | None, int]:
+def _parse_map(
+    r: TableReader, data: Mapping[str, Any], source: Path
+) -> tuple[Path, float | None, int]:
     if "map" not in data:
         raise r.error("map", "is required", 'add a [map] table with file = "maps/....png"')
     tbl = r.table(data, "map")
@@ -568,7 +252,7 @@ def _parse_map(r: _Reader, data: Mapping[str, Any], source: Path) -> tuple[Path,
     return map_file, resolution, subdivide
 
 
-def _parse_world(r: _Reader, data: Mapping[str, Any]) -> WorldSpec:
+def _parse_world(r: TableReader, data: Mapping[str, Any]) -> WorldSpec:
     tbl = r.table(data, "world")
     r.keys(tbl, "world", _WORLD_KEYS)
     d = WorldSpec()
@@ -584,11 +268,11 @@ def _parse_world(r: _Reader, data: Mapping[str, Any]) -> WorldSpec:
         what="simulated seconds > 0",
     )
     mode = r.string(tbl, "mode", "world.mode", default=d.mode)
-    if mode not in MODES:
-        close = difflib.get_close_matches(mode, MODES, n=1, cutoff=0.3)
+    if mode not in CLOCK_MODES:
+        close = difflib.get_close_matches(mode, CLOCK_MODES, n=1, cutoff=0.3)
         hint = f"did you mean {close[0]!r}? " if close else ""
         raise r.error(
-            "world.mode", f"unknown mode {mode!r}", f"{hint}use one of {', '.join(MODES)}"
+            "world.mode", f"unknown mode {mode!r}", f"{hint}use one of {', '.join(CLOCK_MODES)}"
         )
     factor = r.number(
         tbl,
@@ -602,7 +286,7 @@ def _parse_world(r: _Reader, data: Mapping[str, Any]) -> WorldSpec:
     return WorldSpec(dt=dt, rate=rate, time_limit=limit, mode=mode, realtime_factor=factor)
 
 
-def _parse_controller(r: _Reader, data: Mapping[str, Any]) -> ControllerSpec:
+def _parse_controller(r: TableReader, data: Mapping[str, Any]) -> ControllerSpec:
     tbl = r.table(data, "controller")
     name = r.string(tbl, "name", "controller.name", default=ControllerSpec().name)
     if not name.strip():
@@ -618,14 +302,14 @@ def _parse_controller(r: _Reader, data: Mapping[str, Any]) -> ControllerSpec:
         if not isinstance(value, int | float) or not math.isfinite(float(value)):
             raise r.error(
                 fld,
-                f"controller parameters must be numbers or booleans, got {_kind(value)}",
+                f"controller parameters must be numbers or booleans, got {kind_of(value)}",
                 f"write {key} = <number>",
             )
         params[key] = float(value)
     return ControllerSpec(name=name, params=params)
 
 
-def _parse_network(r: _Reader, data: Mapping[str, Any]) -> NetworkSpec:
+def _parse_network(r: TableReader, data: Mapping[str, Any]) -> NetworkSpec:
     tbl = r.table(data, "network")
     r.keys(tbl, "network", _NETWORK_KEYS)
     ms = "milliseconds >= 0"
@@ -638,7 +322,7 @@ def _parse_network(r: _Reader, data: Mapping[str, Any]) -> NetworkSpec:
     )
 
 
-def _parse_agent(r: _Reader, tbl: Mapping[str, Any], prefix: str) -> _Draft:
+def _parse_agent(r: TableReader, tbl: Mapping[str, Any], prefix: str) -> AgentDraft:
     r.keys(tbl, prefix, _AGENT_KEYS)
     agent_id: str | None = None
     if "id" in tbl:
@@ -653,7 +337,7 @@ def _parse_agent(r: _Reader, tbl: Mapping[str, Any], prefix: str) -> _Draft:
     goal = r.point(tbl, "goal", f"{prefix}.goal")
     if start == goal:
         raise r.error(f"{prefix}.goal", f"goal equals start {start}", "move the goal")
-    radius, speed, spawn = _body(r, tbl, prefix, "radius")
+    radius, speed, spawn = body(r, tbl, prefix, "radius")
     fail: float | None = None
     if "fail_at" in tbl:
         fail = r.number(tbl, "fail_at", f"{prefix}.fail_at", what="simulated seconds")
@@ -663,162 +347,10 @@ def _parse_agent(r: _Reader, tbl: Mapping[str, Any], prefix: str) -> _Draft:
                 f"fail_at {fail:g} s is not after spawn_at {spawn:g} s",
                 "make fail_at later than spawn_at",
             )
-    return _Draft(agent_id, start, goal, radius, speed, spawn, fail, prefix, explicit=True)
+    return AgentDraft(agent_id, start, goal, radius, speed, spawn, fail, prefix, explicit=True)
 
 
-def _body(
-    r: _Reader, tbl: Mapping[str, Any], prefix: str, radius_key: str
-) -> tuple[float, float, float]:
-    """``(radius [m], max_speed [m/s], spawn_at [s])`` of an agent or a group, with defaults."""
-    radius = r.number(
-        tbl,
-        radius_key,
-        f"{prefix}.{radius_key}",
-        default=DEFAULT_AGENT_RADIUS,
-        lo=0.0,
-        lo_open=True,
-        what="metres > 0",
-    )
-    speed = r.number(
-        tbl,
-        "max_speed",
-        f"{prefix}.max_speed",
-        default=DEFAULT_MAX_SPEED,
-        lo=0.0,
-        lo_open=True,
-        what="m/s > 0",
-    )
-    spawn = r.number(
-        tbl, "spawn_at", f"{prefix}.spawn_at", default=0.0, lo=0.0, what="simulated seconds >= 0"
-    )
-    return radius, speed, spawn
-
-
-def _parse_group(r: _Reader, tbl: Mapping[str, Any], prefix: str) -> list[_Draft]:
-    if "kind" not in tbl:
-        raise r.error(
-            f"{prefix}.kind", "is required", f"add kind = one of {', '.join(GROUP_KINDS)}"
-        )
-    kind = r.string(tbl, "kind", f"{prefix}.kind", default="")
-    if kind not in GROUP_KINDS:
-        close = difflib.get_close_matches(kind, GROUP_KINDS, n=1, cutoff=0.4)
-        hint = f"did you mean {close[0]!r}? " if close else ""
-        raise r.error(
-            f"{prefix}.kind",
-            f"unknown group kind {kind!r}",
-            f"{hint}use one of {', '.join(GROUP_KINDS)}",
-        )
-    r.keys(tbl, prefix, _GROUP_KEYS[kind])
-    count = r.integer(tbl, "count", f"{prefix}.count", lo=1)
-    radius, speed, spawn = _body(r, tbl, prefix, "agent_radius")
-    if kind == "circle":
-        starts, goals = _circle(r, tbl, prefix, count, radius)
-    elif kind == "line":
-        starts, goals = _line(r, tbl, prefix, count)
-    else:
-        starts, goals = _swap(r, tbl, prefix, count, radius)
-    n = len(starts)
-    return [
-        _Draft(
-            None,
-            (float(starts[k, 0]), float(starts[k, 1])),
-            (float(goals[k, 0]), float(goals[k, 1])),
-            radius,
-            speed,
-            spawn,
-            None,
-            f"{prefix} (agent {k + 1} of {n})",
-            explicit=False,
-        )
-        for k in range(n)
-    ]
-
-
-def circle_positions(
-    count: int, center: tuple[float, float], radius: float, phase: float = 0.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Starts and goals ``(count, 2)`` [m, world frame] of the antipodal circle: agent ``k`` at
-    angle ``phase + 2*pi*k/count`` [rad] on the circle, its goal the opposite point."""
-    ang = phase + 2.0 * np.pi * np.arange(count) / count
-    offs = radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    c = np.asarray(center, dtype=np.float64)
-    return c + offs, c - offs
-
-
-def _circle(
-    r: _Reader, tbl: Mapping[str, Any], prefix: str, count: int, agent_radius: float
-) -> tuple[np.ndarray, np.ndarray]:
-    center = r.point(tbl, "center", f"{prefix}.center")
-    radius = r.number(
-        tbl,
-        "radius",
-        f"{prefix}.radius",
-        lo=0.0,
-        lo_open=True,
-        what="the circle radius in metres > 0",
-    )
-    phase = r.number(tbl, "phase", f"{prefix}.phase", default=0.0, what="an angle in radians")
-    if count > 1:
-        chord = 2.0 * radius * math.sin(math.pi / count)
-        if chord < 2.0 * agent_radius:
-            need = agent_radius / math.sin(math.pi / count)
-            raise r.error(
-                f"{prefix}.radius",
-                f"{count} agents of radius {agent_radius:g} m overlap on a circle of radius "
-                f"{radius:g} m (neighbours {chord:.3g} m apart)",
-                f"use radius >= {need:.3g} or fewer agents",
-            )
-    return circle_positions(count, center, radius, phase)
-
-
-def _spread(a: tuple[float, float], b: tuple[float, float], count: int) -> np.ndarray:
-    s = np.array([0.5]) if count == 1 else np.linspace(0.0, 1.0, count)
-    pa, pb = np.asarray(a), np.asarray(b)
-    return np.asarray(pa + s[:, None] * (pb - pa), dtype=np.float64)
-
-
-def _line(
-    r: _Reader, tbl: Mapping[str, Any], prefix: str, count: int
-) -> tuple[np.ndarray, np.ndarray]:
-    sa, sb = r.segment(tbl, "starts", f"{prefix}.starts")
-    ga, gb = r.segment(tbl, "goals", f"{prefix}.goals")
-    return _spread(sa, sb, count), _spread(ga, gb, count)
-
-
-def swap_positions(
-    a: tuple[float, float], b: tuple[float, float], count: int, spacing: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Starts and goals ``(2*count, 2)`` [m, world frame] of a corridor swap between ends ``a``
-    and ``b``: the queue behind ``a`` first (front agent first), then the queue behind ``b``.
-    The front agent of each queue goes to the deepest slot at the other end."""
-    pa, pb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    u = (pb - pa) / np.linalg.norm(pb - pa)
-    k = np.arange(count, dtype=np.float64)[:, None] * spacing
-    slots_a = pa - k * u  # k = 0 is the front of the queue at a
-    slots_b = pb + k * u
-    starts = np.concatenate([slots_a, slots_b])
-    goals = np.concatenate([slots_b[::-1], slots_a[::-1]])
-    return starts, goals
-
-
-def _swap(
-    r: _Reader, tbl: Mapping[str, Any], prefix: str, count: int, agent_radius: float
-) -> tuple[np.ndarray, np.ndarray]:
-    a, b = r.segment(tbl, "ends", f"{prefix}.ends")
-    if a == b:
-        raise r.error(f"{prefix}.ends", "the two ends are the same point", "move one end")
-    spacing = r.number(
-        tbl,
-        "spacing",
-        f"{prefix}.spacing",
-        default=2.0 * agent_radius + 0.2,
-        lo=2.0 * agent_radius,
-        what=f"metres >= 2*agent_radius = {2 * agent_radius:g}",
-    )
-    return swap_positions(a, b, count, spacing)
-
-
-def _check_overlaps(r: _Reader, agents: list[AgentSpec], drafts: list[_Draft]) -> None:
+def _check_overlaps(r: TableReader, agents: list[AgentSpec], drafts: list[AgentDraft]) -> None:
     """Agents spawning together must not overlap at their starts; goals of agents that are
     meant to arrive must not overlap."""
     if len(agents) < 2:
@@ -854,25 +386,3 @@ def _nearest_free_hint(inflated: OccupancyGrid, p: tuple[float, float], radius: 
     k = int(np.argmin(np.linalg.norm(centres - np.asarray(p), axis=1)))
     q = centres[k]
     return f"nearest free point for radius {radius:g} m: [{q[0]:.2f}, {q[1]:.2f}]"
-
-
-def _read_map(map_file: Path, resolution: float | None, source: Path) -> OccupancyGrid:
-    from swarm.core.maps import load_map
-
-    try:
-        return load_map(map_file, resolution=resolution)
-    except FileNotFoundError:
-        raise InputError(
-            f"map file not found: {map_file}",
-            file=str(source),
-            field="map.file",
-            fix="the path is relative to the scenario file's folder",
-        ) from None
-    except InputError as exc:
-        raise InputError(str(exc), file=str(source), field="map.file") from None
-
-
-def _check_opt(value: float, option: str, what: str, *, lo: float, hi: float | None = None) -> None:
-    x = float(value)
-    if not math.isfinite(x) or x < lo or (hi is not None and x > hi):
-        raise InputError(f"must be {what}, got {value!r}", field=option, fix=f"pass {what}")

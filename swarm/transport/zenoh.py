@@ -1,4 +1,4 @@
-"""The Zenoh transport and the shared Zenoh options of every command that talks.
+"""The Zenoh transport: sessions configured for the runtime's roles (world, agent, router).
 
 Design (measured facts in the project's Zenoh notes):
 
@@ -28,18 +28,16 @@ A client waits for its router up to ``give_up`` seconds (the agent's ``--connect
 ``--connect``). ``swarm agent`` turns it into exit 3 ("could not arrive"); every other command
 exits 2 with the endpoint it tried, like any other option that names nothing usable.
 
-Every environment variable the commands read is listed in :data:`ENV_VARS`; options given on
-the command line win over the environment.
+The command-line options and environment variables that fill :class:`ZenohOptions` live with
+the CLI (:mod:`swarm.cli.options`).
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
 import threading
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -62,19 +60,15 @@ __all__ = [
     "DEFAULT_ENDPOINT",
     "DEFAULT_GIVE_UP",
     "DEFAULT_ROUTER_ENDPOINT",
-    "DEFAULT_WORLD_NAME",
-    "ENV_VARS",
     "LEASE_MS",
+    "SESSION_MODES",
     "ZENOH_PORT",
     "RouterUnreachable",
     "ZenohOptions",
     "ZenohTransport",
-    "add_name_argument",
-    "add_zenoh_arguments",
     "open_session",
     "open_transport",
     "zenoh_config",
-    "zenoh_options",
 ]
 
 ZENOH_PORT = 7447
@@ -83,36 +77,8 @@ DEFAULT_ROUTER_ENDPOINT = f"tcp/0.0.0.0:{ZENOH_PORT}"
 LEASE_MS = 2000
 DEFAULT_GIVE_UP = 30.0
 Role = Literal["world", "agent", "router"]
-MODES = ("peer", "client", "router")
-
-ENV_VARS: dict[str, str] = {
-    "SWARM_CONNECT": "endpoints to connect to, comma-separated (--connect)",
-    "SWARM_LISTEN": "endpoints to listen on, comma-separated (--listen)",
-    "SWARM_MODE": "zenoh session mode: peer, client or router (--mode)",
-    "SWARM_ZENOH_CONFIG": "zenoh JSON5 configuration file used as the base (--zenoh-config)",
-    "SWARM_NAME": "world name of `swarm world` and `swarm agent` (--name; default: default)",
-    "SWARM_CONNECT_TIMEOUT": "seconds a client waits for its router before giving up (30)",
-    "SWARM_TLS_CA": "PEM file of the CA that signed the router's certificate (--tls-ca)",
-    "SWARM_TLS_CERT": "PEM certificate this session presents (--tls-cert)",
-    "SWARM_TLS_KEY": "PEM private key of --tls-cert (--tls-key)",
-    "SWARM_USER": "user name for zenoh user/password authentication",
-    "SWARM_PASSWORD": "password for zenoh user/password authentication",
-    "SWARM_AUTH_DICTIONARY": "router: file of user:password lines it accepts (--auth-dictionary)",
-}
-"""Every environment variable of the shared Zenoh options and of the world name, with what it
-sets (the scenario slot's are in :data:`swarm.runtime.slots.ENV_VARS`)."""
-
-DEFAULT_WORLD_NAME = "default"
-
-
-def add_name_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--name NAME`` (the world name that namespaces every key) to ``parser``; its
-    default is ``SWARM_NAME`` from the environment, else ``default``."""
-    parser.add_argument(
-        "--name",
-        default=os.environ.get("SWARM_NAME") or DEFAULT_WORLD_NAME,
-        help=f"world name (default: {DEFAULT_WORLD_NAME}); env SWARM_NAME",
-    )
+SESSION_MODES = ("peer", "client", "router")
+"""Zenoh session modes (``--mode``)."""
 
 
 @dataclass(frozen=True)
@@ -138,108 +104,6 @@ class ZenohOptions:
     auth_dictionary: str | None = None
 
 
-def add_zenoh_arguments(
-    parser: argparse.ArgumentParser, *, mode_flag: str | None = "--mode"
-) -> None:
-    """Add the shared Zenoh options to ``parser``: ``--connect``, ``--listen``, ``--mode``
-    (left out when ``mode_flag`` is ``None``), ``--zenoh-config``, ``--tls-ca``,
-    ``--tls-cert``, ``--tls-key``. Each falls back to its variable of :data:`ENV_VARS` (read
-    by :func:`zenoh_options`)."""
-    g = parser.add_argument_group(
-        "zenoh options (environment: SWARM_CONNECT, SWARM_LISTEN, SWARM_MODE, ...)"
-    )
-    g.add_argument(
-        "--connect",
-        action="append",
-        metavar="ENDPOINT",
-        help=f"endpoint to connect to, repeatable (default: {DEFAULT_ENDPOINT} for agents "
-        "and clients); env SWARM_CONNECT (comma-separated)",
-    )
-    g.add_argument(
-        "--listen",
-        action="append",
-        metavar="ENDPOINT",
-        help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT} for a peer "
-        f"world, {DEFAULT_ROUTER_ENDPOINT} for a router); env SWARM_LISTEN",
-    )
-    if mode_flag is not None:
-        g.add_argument(
-            mode_flag,
-            dest="zenoh_mode",
-            choices=list(MODES),
-            default=None,
-            help="zenoh session mode (default peer; use client behind a `swarm router`); "
-            "env SWARM_MODE",
-        )
-    g.add_argument(
-        "--zenoh-config", metavar="FILE", help="zenoh JSON5 configuration file; env "
-        "SWARM_ZENOH_CONFIG",
-    )  # fmt: skip
-    g.add_argument("--tls-ca", metavar="PEM", help="CA certificate for tls/ endpoints")
-    g.add_argument("--tls-cert", metavar="PEM", help="certificate for tls/ endpoints")
-    g.add_argument("--tls-key", metavar="PEM", help="private key of --tls-cert")
-
-
-def _split(value: str | None) -> tuple[str, ...]:
-    return tuple(p.strip() for p in (value or "").split(",") if p.strip())
-
-
-def _file(value: str | None, field: str) -> str | None:
-    if value and not os.path.isfile(value):
-        raise InputError("no such file", file=value, field=field, fix="give an existing file")
-    return value or None
-
-
-def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
-    """The options of :func:`add_zenoh_arguments`, completed from the environment.
-
-    The client's give-up time is the command's ``--connect-timeout`` when it has one, else
-    ``SWARM_CONNECT_TIMEOUT``, else :data:`DEFAULT_GIVE_UP`."""
-    env = os.environ
-    mode = getattr(args, "zenoh_mode", None) or env.get("SWARM_MODE") or None
-    if mode is not None and mode not in MODES:
-        raise InputError(
-            f"unknown zenoh mode {mode!r}", field="SWARM_MODE", fix="use peer, client or router"
-        )
-    connect = tuple(args.connect or ()) or _split(env.get("SWARM_CONNECT"))
-    listen = tuple(args.listen or ()) or _split(env.get("SWARM_LISTEN"))
-    cfg = _file(args.zenoh_config or env.get("SWARM_ZENOH_CONFIG"), "--zenoh-config")
-    give_up = getattr(args, "connect_timeout", None)
-    if give_up is None:
-        raw = env.get("SWARM_CONNECT_TIMEOUT")
-        try:
-            give_up = float(raw) if raw else DEFAULT_GIVE_UP
-        except ValueError:
-            raise InputError(
-                f"not a number: {raw!r}", field="SWARM_CONNECT_TIMEOUT", fix="seconds, e.g. 30"
-            ) from None
-    if not give_up > 0:
-        raise InputError("must be > 0", field="--connect-timeout/SWARM_CONNECT_TIMEOUT")
-    user, password = env.get("SWARM_USER") or None, env.get("SWARM_PASSWORD") or None
-    if (user is None) != (password is None):
-        raise InputError(
-            "user/password authentication needs both",
-            field="SWARM_USER/SWARM_PASSWORD",
-            fix="set both or neither",
-        )
-    return ZenohOptions(
-        mode=mode,
-        connect=connect,
-        listen=listen,
-        config_file=cfg,
-        give_up=float(give_up),
-        tls_ca=_file(getattr(args, "tls_ca", None) or env.get("SWARM_TLS_CA"), "--tls-ca"),
-        tls_cert=_file(getattr(args, "tls_cert", None) or env.get("SWARM_TLS_CERT"), "--tls-cert"),
-        tls_key=_file(getattr(args, "tls_key", None) or env.get("SWARM_TLS_KEY"), "--tls-key"),
-        user=user,
-        password=password,
-        auth_dictionary=_file(
-            getattr(args, "auth_dictionary", None) or env.get("SWARM_AUTH_DICTIONARY"),
-            "--auth-dictionary",
-        ),
-    )
-
-
 def _mode(options: ZenohOptions, role: Role, conf: zenoh.Config | None) -> str:
     if options.mode is not None:
         return options.mode
@@ -248,7 +112,7 @@ def _mode(options: ZenohOptions, role: Role, conf: zenoh.Config | None) -> str:
     if conf is not None:
         with contextlib.suppress(Exception):
             found = json.loads(conf.get_json("mode"))
-            if found in MODES:
+            if found in SESSION_MODES:
                 return str(found)
     return "peer"
 
@@ -529,8 +393,3 @@ def open_transport(options: ZenohOptions, role: Role) -> ZenohTransport:
         return ZenohTransport(conf)
     except zenoh.ZError as exc:
         raise _open_error(options, role, _mode(options, role, conf), exc) from None
-
-
-def endpoints(values: Sequence[str]) -> tuple[str, ...]:
-    """Normalise a list of endpoints (strip blanks)."""
-    return tuple(v.strip() for v in values if v.strip())

@@ -1,8 +1,8 @@
-"""Every message of the runtime, its msgpack encoding and every key expression.
+"""Every message of the runtime and its msgpack encoding.
 
-One module owns the wire format (STYLE.md principle 4). Each message is a frozen dataclass;
-:func:`encode` turns it into bytes and :func:`decode` turns bytes back into a message or raises
-:class:`MessageError`, the one error for anything a receiver must drop (malformed, truncated,
+This package owns the wire format (this module and :mod:`swarm.wire.keys`). Each message is a
+frozen dataclass; :func:`encode` turns it into bytes and :func:`decode` turns bytes back into a
+message or raises :class:`MessageError`, the one error for anything a receiver must drop (malformed, truncated,
 oversized, wrong protocol version, unknown type, missing or mistyped field, NaN/inf).
 
 Wire layout: one msgpack map ``{"v": PROTOCOL_VERSION, "t": <type tag>, ...fields}``. Numeric
@@ -10,29 +10,12 @@ arrays travel as raw little-endian bytes (``float64`` for positions, velocities,
 waypoints; ``uint8`` for flags), so a state broadcast of N bodies costs one ``frombuffer`` per
 array, not N Python objects.
 
-Key expressions, all namespaced by the world name ``<w>`` (default ``"default"``):
-
-========================================  =====================================================
-``swarm/<w>/state``                       world -> all: :class:`State` of every body, each tick
-``swarm/<w>/state/<tile>``                reserved: per-region tiles (``State.tile`` names it)
-``swarm/<w>/cmd/<id>``                    agent -> world: :class:`Command`
-``swarm/<w>/spawn``                       queryable: :class:`SpawnRequest` -> :class:`SpawnReply`
-``swarm/<w>/map``                         queryable: anything -> :class:`MapData`
-``swarm/<w>/plan/<id>``                   agent -> world: :class:`Plan` (for report and plot)
-``swarm/<w>/events``                      world -> all: :class:`Event`
-``swarm/<w>/control``                     anyone -> world: :class:`Control` (end the run)
-``swarm/<w>/stats``                       queryable: anything -> :class:`Stats` (drop counters)
-``@swarm/<w>/alive/<id>``                 liveliness token of agent ``<id>``
-``@swarm/<w>/world``                      liveliness token of the world
-========================================  =====================================================
-
-Liveliness keys start with ``@`` so that data wildcards (``swarm/**``) never match them.
+The key expressions live in :mod:`swarm.wire.keys`.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -40,11 +23,13 @@ import msgpack
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.control.neighbours import DEFAULT_NEIGHBOUR_RADIUS
+from swarm.wire.keys import NAME_PATTERN as _NAME
+
 if TYPE_CHECKING:
     from swarm.core.grid import OccupancyGrid
 
 __all__ = [
-    "DEFAULT_WORLD",
     "MAX_MESSAGE_BYTES",
     "PROTOCOL_VERSION",
     "Command",
@@ -59,32 +44,15 @@ __all__ = [
     "SpawnRequest",
     "State",
     "Stats",
-    "alive_key",
-    "alive_prefix",
-    "check_name",
-    "cmd_key",
-    "cmd_wildcard",
-    "control_key",
     "decode",
     "encode",
-    "events_key",
-    "map_key",
-    "plan_key",
-    "plan_wildcard",
-    "spawn_key",
-    "state_key",
-    "stats_key",
-    "world_alive_key",
 ]
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 8 * 1024 * 1024  # a 2000 x 2000 map packs to 0.5 MB; states are a few kB
-DEFAULT_WORLD = "default"
 
 FLAG_ACTIVE = 1  # body driven by a live agent
 FLAG_PARKED = 2  # body fixed where it stopped (arrived, lost, failed): an obstacle
-
-_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 
 AgentStatusWire = Literal["running", "arrived", "no_path", "gave_up"]
 EventKind = Literal[
@@ -103,83 +71,6 @@ class MessageError(ValueError):
     def __init__(self, reason: str, detail: str) -> None:
         super().__init__(f"{reason}: {detail}")
         self.reason = reason
-
-
-def check_name(kind: str, name: str) -> str:
-    """Validate a world name or agent id for use as one key-expression chunk.
-
-    Raises ``ValueError`` naming ``kind`` when ``name`` has characters other than letters,
-    digits, ``_ . -`` or is longer than 64.
-    """
-    if not _NAME.match(name):
-        raise ValueError(f"{kind} {name!r} is not valid: use 1-64 letters, digits, '_', '.' or '-'")
-    return name
-
-
-# ------------------------------------------------------------------------- key expressions
-def state_key(world: str) -> str:
-    """Full-state broadcasts of world ``world``."""
-    return f"swarm/{world}/state"
-
-
-def cmd_key(world: str, agent_id: str) -> str:
-    """Commands of one agent."""
-    return f"swarm/{world}/cmd/{agent_id}"
-
-
-def cmd_wildcard(world: str) -> str:
-    """Commands of every agent (the world subscribes to this)."""
-    return f"swarm/{world}/cmd/*"
-
-
-def spawn_key(world: str) -> str:
-    """The world's spawn queryable."""
-    return f"swarm/{world}/spawn"
-
-
-def map_key(world: str) -> str:
-    """The world's map queryable."""
-    return f"swarm/{world}/map"
-
-
-def plan_key(world: str, agent_id: str) -> str:
-    """One agent's planned path."""
-    return f"swarm/{world}/plan/{agent_id}"
-
-
-def plan_wildcard(world: str) -> str:
-    """Every agent's planned path."""
-    return f"swarm/{world}/plan/*"
-
-
-def events_key(world: str) -> str:
-    """World events."""
-    return f"swarm/{world}/events"
-
-
-def control_key(world: str) -> str:
-    """Run control (end the run)."""
-    return f"swarm/{world}/control"
-
-
-def stats_key(world: str) -> str:
-    """The world's statistics queryable (drop counters)."""
-    return f"swarm/{world}/stats"
-
-
-def alive_key(world: str, agent_id: str) -> str:
-    """Liveliness token of one agent."""
-    return f"@swarm/{world}/alive/{agent_id}"
-
-
-def alive_prefix(world: str) -> str:
-    """Liveliness key expression matching every agent of ``world``."""
-    return f"@swarm/{world}/alive/*"
-
-
-def world_alive_key(world: str) -> str:
-    """Liveliness token of the world process."""
-    return f"@swarm/{world}/world"
 
 
 # -------------------------------------------------------------------------------- messages
@@ -256,7 +147,8 @@ class SpawnReply:
     """The world's answer. When ``accepted``, the world parameters follow: ``dt`` [s], ``rate``
     [Hz], ``mode``, ``tick``/``time`` of the spawn, ``seed``, and the scenario's controller name
     and parameters (``controller`` empty = the agent's own choice); ``realtime_factor``
-    [simulated s per wall s] of a realtime world."""
+    [simulated s per wall s] of a realtime world; ``neighbour_radius`` [m] the default
+    neighbour radius of the world's agents (``swarm.control.neighbours``)."""
 
     TAG: ClassVar[str] = "spawned"
     id: str
@@ -270,7 +162,7 @@ class SpawnReply:
     seed: int = 0
     controller: str = ""
     params: dict[str, float] = field(default_factory=dict)
-    neighbour_radius: float = 5.0
+    neighbour_radius: float = DEFAULT_NEIGHBOUR_RADIUS
     realtime_factor: float = 1.0
 
 

@@ -33,7 +33,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from swarm.core.errors import EXIT_NOT_ARRIVED, EXIT_OK, InputError
-from swarm.scenario.loader import AgentSpec, Scenario
+from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.transport.base import Transport
 
 if TYPE_CHECKING:
@@ -107,13 +107,13 @@ class _Observer:
     its state broadcast), as seen through one transport."""
 
     def __init__(self, transport: Transport, world: str) -> None:
-        from swarm.wire import messages as m
+        from swarm.wire import keys
 
         self.transport = transport
         self.world = world
         self._prefix = claim_prefix(world)
         self._claims = transport.subscribe_liveliness(self._prefix + "**", history=True)
-        self._state = transport.subscribe(m.state_key(world), capacity=4)
+        self._state = transport.subscribe(keys.state_key(world), capacity=4)
         self.claims: set[tuple[str, str]] = set()  # (slot id, nonce)
         self.bodies: set[str] = set()
 
@@ -184,9 +184,7 @@ def run_slot_agent(
     from swarm.agent.process import AgentConfig, AgentProcess, run_agent
 
     def default_agent(spec: AgentSpec, transport: Transport, timeout: float) -> AgentProcess:
-        config = AgentConfig(id=spec.id, start=spec.start, goal=spec.goal, radius=spec.radius,
-                             max_speed=spec.max_speed, world=world, pid=os.getpid(),
-                             connect_timeout=timeout)  # fmt: skip
+        config = AgentConfig.from_spec(spec, world=world, pid=os.getpid(), connect_timeout=timeout)
         return AgentProcess(config, transport)
 
     build = make_agent or default_agent

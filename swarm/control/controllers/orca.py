@@ -19,7 +19,7 @@ Defaults: the best set of a sweep over the whole suite (``time_horizon`` in {1, 
 ``nudge`` in {0.05, 0.2} m/s x ``radius_margin`` in {0.05, 0.15} m, one set for every scenario;
 ``docs/method.md``): ``time_horizon`` 4 s, ``nudge`` 0.2 m/s, ``radius_margin`` 0.05 m.
 
-Imported only where used (``make_controller("orca", ...)`` imports it on demand).
+Imported only where used: the registry imports it when ``"orca"`` is asked for.
 """
 
 from __future__ import annotations
@@ -33,17 +33,12 @@ import numpy as np
 import pyrvo
 from numpy.typing import NDArray
 
-from swarm.control.controllers import (
-    AgentState,
-    FlowParams,
-    Neighbours,
-    PathLike,
-    _non_negative,
-    _positive,
-    register_controller,
-)
-from swarm.control.fields import FlowField
+from swarm.control.neighbours import select_neighbours
+from swarm.control.params import FlowParams, non_negative, positive
+from swarm.control.state import AgentState, Neighbours, PathLike
+from swarm.control.static_field import FlowField
 from swarm.core.grid import OccupancyGrid
+from swarm.core.obstacles import border, rectangles
 
 __all__ = ["OrcaController", "OrcaParams", "obstacle_polygons"]
 
@@ -82,7 +77,7 @@ class OrcaParams(FlowParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _positive(
+        positive(
             self,
             "neighbor_dist",
             "max_neighbors",
@@ -92,14 +87,12 @@ class OrcaParams(FlowParams):
             "goal_accel",
             "time_step",
         )
-        _non_negative(self, "radius_margin", "nudge", "seed")
+        non_negative(self, "radius_margin", "nudge", "seed")
 
 
 def obstacle_polygons(grid: OccupancyGrid) -> list[FloatArray]:
     """The map's static obstacles as counter-clockwise rectangles (4, 2) [m, world frame]:
     the merged blocked-cell rectangles and four walls just outside the map."""
-    from swarm.core.obstacles import border, rectangles
-
     boxes = np.concatenate([rectangles(grid), border(grid)])
     return [
         np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
@@ -133,6 +126,11 @@ class OrcaController:
             sim.add_obstacle([(float(x), float(y)) for x, y in poly])
         sim.process_obstacles()
         self._sim = sim
+
+    @property
+    def neighbour_radius(self) -> float:
+        """RVO2's ``neighbor_dist`` [m]: ORCA ignores agents beyond it."""
+        return self.params.neighbor_dist
 
     def arrived(self, me: AgentState) -> bool:
         """``|goal - p| <= goal_tolerance``."""
@@ -202,21 +200,17 @@ class OrcaController:
         )
         pref = self.preferred_velocity(me)
         sim.set_agent_pref_velocity(0, (float(pref[0]), float(pref[1])))
-        ok = np.all(np.isfinite(peers.positions), axis=1) & np.all(
-            np.isfinite(peers.velocities), axis=1
-        )
-        for k in np.flatnonzero(ok).tolist():
-            if peers.ids[k] == me.id:
-                continue
-            pos = peers.positions[k]
-            vel = peers.velocities[k]
+        near = select_neighbours(me, peers, p.neighbor_dist, extrapolate=False)
+        for k in range(len(near)):
+            pos = near.positions[k]
+            vel = near.velocities[k]
             j = sim.add_agent(
                 (float(pos[0]), float(pos[1])),
                 p.neighbor_dist,
                 nb,
                 p.time_horizon,
                 p.time_horizon_obst,
-                float(peers.radii[k]) + margin,
+                float(near.radii[k]) + margin,
                 max(float(np.hypot(vel[0], vel[1])), 1e-3),
                 (float(vel[0]), float(vel[1])),
             )
@@ -227,6 +221,3 @@ class OrcaController:
         if not np.all(np.isfinite(out)):
             return np.zeros(2)
         return out
-
-
-register_controller("orca", OrcaController)

@@ -1,0 +1,1 @@
+"""One module per controller; the registry (:mod:`swarm.control.registry`) names them."""

@@ -1,0 +1,248 @@
+"""``"dipole-flow"``: the dependable dipole flow field, the project's default controller."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from swarm.control.controllers.dipole_paper import PaperDipoleFlowController
+from swarm.control.fields_numba import pair_force_sum
+from swarm.control.neighbours import near_arrays, select_neighbours
+from swarm.control.params import DipoleFlowParams, FlowParams
+from swarm.control.safety_numba import filter_velocity_kernel, obstacle_constraints_kernel
+from swarm.control.state import AgentState, FloatArray, Neighbours, PathLike
+from swarm.control.static_field import FlowField
+from swarm.core.grid import OccupancyGrid
+
+__all__ = ["DipoleFlowController"]
+
+
+class DipoleFlowController(PaperDipoleFlowController):
+    """``"dipole-flow"``: the dependable dipole flow field (the default).
+
+    The literal method (moments ``m = c v``, eqs. (1)-(3)) plus switchable extensions, each a
+    flag of :class:`DipoleFlowParams` (all on by default), applied in this order:
+
+    1. peers: non-finite data dropped (always), positions extrapolated by their age;
+    2. path term with progress tracking, plus the obstacle repulsion (``F_flow``);
+    3. per peer: eq. (2) with a bounded near field, its attraction removed, plus the gap
+       repulsion, plus the pass-on-the-right term; faded near the goal; summed (``F_dip``);
+    4. deadlock recovery: a side-step to the right is added to the unit flow while active;
+    5. ``F = alpha unit(F_flow) + beta F_dip``; velocity ``speed * F / max(|F|, 1)``;
+    6. the safety filter limits every closing speed to what can still be braked.
+
+    A non-finite result becomes a zero command.
+    """
+
+    name: str = "dipole-flow"
+    params_type: ClassVar[type[FlowParams]] = DipoleFlowParams
+    params: DipoleFlowParams
+
+    def __init__(
+        self, path: PathLike, grid: OccupancyGrid, params: FlowParams | None = None
+    ) -> None:
+        super().__init__(path, grid, params)
+        if self.params.clamp_to_segment:
+            wp = np.asarray(path.waypoints, dtype=np.float64)
+            self.flow = FlowField(wp, self.params.k1, self.params.k2, clamp_to_segment=True)
+        f = self.flow
+        self._cum = np.concatenate([[0.0], np.cumsum(f.lengths)])  # arc length at a_i [m]
+        self._occupied = np.ascontiguousarray(grid.occupied, dtype=np.bool_)
+        self._last_t: float | None = None
+        self._best_progress = -math.inf
+        self._best_at = 0.0
+        self._recover_until = -math.inf
+
+    # -- 1. peers
+    def _peers(self, me: AgentState, peers: Neighbours) -> Neighbours:
+        """The peers that act on ``me`` (finite, other ids, within ``neighbour_radius`` after
+        extrapolation by their age when ``extrapolate_peers``)."""
+        return select_neighbours(
+            me, peers, self.params.neighbour_radius, extrapolate=self.params.extrapolate_peers
+        )
+
+    # -- 2. path
+    def _segment_window(self, me: AgentState) -> tuple[int, int]:
+        if not self.params.track_progress:
+            return 0, self.flow.n_segments
+        return self.progress, self.progress + 2
+
+    def _on_segment(self, k: int) -> None:
+        if self.params.track_progress:
+            self.progress = int(k)
+
+    def path_progress(self, me: AgentState) -> float:
+        """Arc length [m] along the path of the agent's foot point on its current segment."""
+        f = self.flow
+        i = min(self.progress, f.n_segments - 1)
+        t = float(np.dot(me.position - f.starts[i], f.directions[i]))
+        return float(self._cum[i] + min(max(t, 0.0), f.lengths[i]))
+
+    # -- 3. peers' field
+    def dipole_vector(self, me: AgentState, peers: Neighbours) -> FloatArray:
+        """``sum_j`` of the extended pair forces (2,) [-] on ``me``, faded near the goal (the
+        compiled :func:`~swarm.control.fields_numba.pair_force_sum`; its reference is
+        :func:`~swarm.control.dipole_field.extended_pair_forces`)."""
+        near = self._peers(me, peers)
+        if len(near) == 0:
+            return np.zeros(2)
+        return self._dipole_sum_arrays(
+            me,
+            np.array(near.positions),
+            np.array(near.velocities),
+            np.array(near.radii),
+            _unit(self.flow_vector(me)),
+        )
+
+    def _dipole_sum_arrays(
+        self,
+        me: AgentState,
+        pos: FloatArray,
+        vel: FloatArray,
+        radii: FloatArray,
+        heading: FloatArray,
+    ) -> FloatArray:
+        p = self.params
+        c = p.moment_scale
+        ox, oy = self._origin
+        out: FloatArray = pair_force_sum(
+            float(me.position[0]),
+            float(me.position[1]),
+            c * float(me.velocity[0]),
+            c * float(me.velocity[1]),
+            me.radius,
+            pos,
+            c * vel,
+            radii,
+            vel,
+            p.rho,
+            p.bounded_near_field,
+            p.no_attraction,
+            p.see_stationary,
+            p.gap_gain,
+            p.gap_influence,
+            p.pass_on_right,
+            p.pass_gain,
+            float(heading[0]),
+            float(heading[1]),
+            self._stack,
+            ox,
+            oy,
+            self._res,
+            p.safety_margin,
+            p.obstacle_margin,
+        )
+        if p.fade_near_goal:
+            out = out * min(1.0, me.distance_to_goal / p.slow_radius)
+        return out
+
+    # -- 5. speed
+    def speed(self, me: AgentState) -> float:
+        """``v_max`` far from the goal; near it ``sqrt(2 goal_accel d)`` (``goal_braking``)
+        or ``v_max d / slow_radius``."""
+        p = self.params
+        d = me.distance_to_goal
+        if p.goal_braking:
+            return min(me.max_speed, math.sqrt(2.0 * p.goal_accel * d))
+        return me.max_speed * min(1.0, d / p.slow_radius)
+
+    def _period(self, t: float) -> float:
+        last, self._last_t = self._last_t, t
+        period = self.params.control_period
+        if last is not None and 0.0 < t - last < 1.0:
+            period = max(period, t - last)
+        return period
+
+    # -- 4. deadlock
+    def _recovering(self, me: AgentState, t: float) -> bool:
+        p = self.params
+        if not p.deadlock_recovery:
+            return False
+        s = self.path_progress(me)
+        if s > self._best_progress + p.stuck_progress or self._best_progress == -math.inf:
+            self._best_progress = s
+            self._best_at = t
+        elif t - self._best_at >= p.stuck_time and t >= self._recover_until:
+            self._recover_until = t + p.recovery_time
+            self._best_at = t + p.recovery_time  # a fresh window after the manoeuvre
+        return t < self._recover_until
+
+    def command(self, me: AgentState, peers: Neighbours, t: float) -> FloatArray:
+        """Velocity command (2,) [m/s, world frame]; zero once arrived."""
+        if self.arrived(me):
+            return np.zeros(2)
+        p = self.params
+        period = self._period(t)
+        pos, vel, radii, ages = near_arrays(
+            me, peers, p.neighbour_radius, extrapolate=p.extrapolate_peers
+        )
+        flow = self.flow_vector(me)
+        heading = _unit(flow)
+        f_dip = self._dipole_sum_arrays(me, pos, vel, radii, heading) if len(pos) else np.zeros(2)
+        unit_flow = heading
+        if self._recovering(me, t):
+            unit_flow = _unit(heading + np.array([heading[1], -heading[0]]))
+        total = p.alpha * unit_flow + p.beta * f_dip
+        norm = float(np.hypot(total[0], total[1]))
+        if norm < 1e-12:
+            v = np.zeros(2)
+        elif p.speed_from_field:
+            v = self.speed(me) * total / max(norm, 1.0)
+        else:
+            v = self.speed(me) * total / norm
+        if p.safety_filter:
+            v = self._filter_arrays(me, pos, radii, ages, v, period)
+        if not np.all(np.isfinite(v)):
+            return np.zeros(2)
+        out: FloatArray = v
+        return out
+
+    # -- 6. safety
+    def _filter_arrays(
+        self,
+        me: AgentState,
+        pos: FloatArray,
+        radii: FloatArray,
+        ages: FloatArray,
+        v: FloatArray,
+        period: float,
+    ) -> FloatArray:
+        """The safety filter: the compiled ``filter_velocity_kernel`` and
+        ``obstacle_constraints_kernel`` of :mod:`swarm.control.safety_numba` (references:
+        ``filter_velocity`` and ``obstacle_constraints`` of :mod:`swarm.control.safety`)."""
+        p = self.params
+        ox, oy = self._origin
+        px, py = float(me.position[0]), float(me.position[1])
+        dist, normals = obstacle_constraints_kernel(
+            self._occupied, ox, oy, self._res, px, py, me.radius + 0.8, 8
+        )
+        vx, vy = filter_velocity_kernel(
+            float(v[0]),
+            float(v[1]),
+            px,
+            py,
+            me.radius,
+            me.max_speed,
+            pos,
+            radii,
+            period + ages,
+            dist - me.radius,
+            normals,
+            period,
+            p.brake_accel,
+            p.safety_margin,
+            p.obstacle_margin,
+            3.0,
+            float(me.velocity[0]),
+            float(me.velocity[1]),
+            0.9 * p.max_accel * period,
+        )
+        return np.array([vx, vy])
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    n = float(np.hypot(v[0], v[1]))
+    out: FloatArray = v / n if n > 1e-12 else np.zeros(2)
+    return out

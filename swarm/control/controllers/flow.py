@@ -1,0 +1,125 @@
+"""``"flow"``: the flow field alone, the paper's baseline.
+
+Common to every controller derived from it (documented in ``docs/method.md``):
+
+* Speed: ``max_speed * min(1, |goal - p| / slow_radius)`` -- full speed (as the paper) far from
+  the goal, proportional to the distance within ``slow_radius`` so the agent stops at the goal.
+* Terminal rule: within ``slow_radius`` of the goal the path term of the flow is replaced by
+  ``k2 * (goal - p)/|goal - p|`` (the literal eq. (1) pushes *past* the last waypoint).
+* Arrival: ``|goal - p| <= goal_tolerance``; an arrived agent commands zero velocity.
+
+It does not import the planner (any object with ``.waypoints`` will do as a path).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from swarm.control.dipole_field import combine
+from swarm.control.fields_numba import flow_at, obstacle_repulsion_at
+from swarm.control.params import FlowParams
+from swarm.control.state import AgentState, FloatArray, Neighbours, PathLike
+from swarm.control.static_field import FlowField, ObstacleField
+from swarm.core.grid import OccupancyGrid
+
+__all__ = ["FlowController"]
+
+
+class FlowController:
+    """``"flow"``: the flow field alone (eq. 1 + static obstacle repulsion), no dipole term.
+
+    Direction: ``unit(F_a(p) + F_r(p))`` with ``F_a`` eq. (1) (or the terminal goal pull within
+    ``slow_radius``) and ``F_r`` the obstacle repulsion; speed as in the module docstring.
+    """
+
+    name: str = "flow"
+    params_type: ClassVar[type[FlowParams]] = FlowParams
+
+    def __init__(
+        self, path: PathLike, grid: OccupancyGrid, params: FlowParams | None = None
+    ) -> None:
+        self.params: FlowParams = params if params is not None else self.params_type()
+        if not isinstance(self.params, self.params_type):
+            raise TypeError(f"{self.name} needs {self.params_type.__name__}, got {type(params)}")
+        p = self.params
+        self.path = path
+        self.grid = grid
+        self.flow = FlowField(np.asarray(path.waypoints, dtype=np.float64), p.k1, p.k2)
+        self.obstacles = ObstacleField(
+            grid, p.obstacle_influence, p.obstacle_gain, min_distance=p.obstacle_min_distance
+        )
+        self.progress = 0  # index of the current segment (used when progress is tracked)
+        # per-map arrays for the compiled kernels (built once per controller)
+        self._stack = self.obstacles.stack
+        self._origin = (float(grid.origin[0]), float(grid.origin[1]))
+        self._res = float(grid.resolution)
+
+    @property
+    def neighbour_radius(self) -> float:
+        """0: the flow field does not react to other agents."""
+        return 0.0
+
+    # -- pieces every controller shares
+    def arrived(self, me: AgentState) -> bool:
+        """``|goal - p| <= goal_tolerance``."""
+        return me.distance_to_goal <= self.params.goal_tolerance
+
+    def speed(self, me: AgentState) -> float:
+        """Commanded speed [m/s]: ``max_speed * min(1, |goal - p| / slow_radius)``."""
+        return me.max_speed * min(1.0, me.distance_to_goal / self.params.slow_radius)
+
+    def path_field(self, me: AgentState) -> FloatArray:
+        """The attractive path term (2,) [m]: eq. (1), or ``k2 * unit(goal - p)`` within
+        ``slow_radius`` of the goal (terminal rule)."""
+        to_goal = me.goal - me.position
+        dist = float(np.linalg.norm(to_goal))
+        if dist < self.params.slow_radius:
+            out: FloatArray = self.params.k2 * to_goal / max(dist, 1e-12)
+            return out
+        lo, hi = self._segment_window(me)
+        f = self.flow
+        px, py = float(me.position[0]), float(me.position[1])
+        fx, fy, k = flow_at(
+            f.starts, f.directions, f.lengths, f.k1, f.k2, f.clamp_to_segment, px, py, lo, hi
+        )
+        self._on_segment(k)
+        return np.array([fx, fy])
+
+    def _segment_window(self, me: AgentState) -> tuple[int, int]:
+        """The segments ``lo <= i < hi`` eq. (1) may use; all of them in the literal form."""
+        return 0, self.flow.n_segments
+
+    def _on_segment(self, k: int) -> None:
+        """Called with the segment eq. (1) used (progress tracking)."""
+
+    def flow_vector(self, me: AgentState) -> FloatArray:
+        """``F_flow = F_a + F_r`` (2,) [m] at the agent's position (:class:`FlowField` and
+        :class:`ObstacleField`, evaluated by their compiled one-point kernels)."""
+        p = self.params
+        ox, oy = self._origin
+        rx, ry = obstacle_repulsion_at(
+            self._stack,
+            ox,
+            oy,
+            self._res,
+            float(me.position[0]),
+            float(me.position[1]),
+            p.obstacle_gain,
+            p.obstacle_influence,
+            p.obstacle_min_distance,
+        )
+        out: FloatArray = self.path_field(me) + np.array([rx, ry])
+        return out
+
+    def direction(self, me: AgentState, peers: Neighbours) -> FloatArray:
+        """Unit direction (2,) of motion (zero when undefined)."""
+        return combine(self.flow_vector(me), np.zeros(2), 1.0, 0.0)
+
+    def command(self, me: AgentState, peers: Neighbours, t: float) -> FloatArray:
+        """Velocity command (2,) [m/s, world frame]; zero once arrived."""
+        if self.arrived(me):
+            return np.zeros(2)
+        out: FloatArray = self.speed(me) * self.direction(me, peers)
+        return out

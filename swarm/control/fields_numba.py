@@ -1,0 +1,215 @@
+"""The compiled twins of the field references, evaluated once per command.
+
+References: :mod:`swarm.control.static_field` and :mod:`swarm.control.dipole_field`.
+
+The controllers call these for one agent and its few neighbours, where numpy's per-call
+overhead (~1-5 us per operation on arrays of ten rows) dominates. They compute exactly the
+functions of the numpy reference (``tests/test_kernels.py`` compares every pair on random
+inputs); loops run over one agent's segments and neighbours only. ``cache=True`` keeps the
+compiled code in ``__pycache__`` so an agent process loads it instead of compiling it again.
+
+=============================  ===================================================
+kernel                         numpy reference
+=============================  ===================================================
+:func:`bilinear`               ``ObstacleField._lookup`` for one point
+:func:`obstacle_repulsion_at`  :class:`ObstacleField` at one point
+:func:`flow_at`                :meth:`FlowField.__call__` with ``progress, horizon``
+:func:`pair_force_sum`         :func:`extended_pair_forces` summed over the peers
+=============================  ===================================================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from swarm.control.static_field import EPS as _EPS
+from swarm.control.static_field import TIE as _TIE
+from swarm.control.static_field import FloatArray
+
+__all__ = ["bilinear", "flow_at", "obstacle_repulsion_at", "pair_force_sum"]
+
+
+@njit(cache=True, nogil=True)
+def bilinear(
+    stack: FloatArray, ox: float, oy: float, res: float, px: float, py: float
+) -> tuple[float, float, float]:
+    """Bilinear interpolation of ``stack`` (H, W, 3) (distance, d/dx, d/dy) at ``(px, py)``
+    [m, world frame]; the map origin ``(ox, oy)`` [m], ``res`` [m/cell]. As
+    :meth:`ObstacleField._lookup` for one point."""
+    h = stack.shape[0]
+    w = stack.shape[1]
+    ux = min(max((px - ox) / res - 0.5, 0.0), w - 1.0)
+    uy = min(max((py - oy) / res - 0.5, 0.0), h - 1.0)
+    ix0 = min(max(int(np.floor(ux)), 0), max(w - 2, 0))
+    iy0 = min(max(int(np.floor(uy)), 0), max(h - 2, 0))
+    ix1 = min(ix0 + 1, w - 1)
+    iy1 = min(iy0 + 1, h - 1)
+    fx = ux - ix0
+    fy = uy - iy0
+    out = np.empty(3)
+    for c in range(3):
+        v0 = (1 - fx) * stack[iy0, ix0, c] + fx * stack[iy0, ix1, c]
+        v1 = (1 - fx) * stack[iy1, ix0, c] + fx * stack[iy1, ix1, c]
+        out[c] = (1 - fy) * v0 + fy * v1
+    return out[0], out[1], out[2]
+
+
+@njit(cache=True, nogil=True)
+def obstacle_repulsion_at(
+    stack: FloatArray,
+    ox: float,
+    oy: float,
+    res: float,
+    px: float,
+    py: float,
+    gain: float,
+    influence: float,
+    min_distance: float,
+) -> tuple[float, float]:
+    """:class:`ObstacleField` at one point ``(px, py)`` [m] -> ``(fx, fy)`` [m]."""
+    d, gx, gy = bilinear(stack, ox, oy, res, px, py)
+    norm = max(np.hypot(gx, gy), 1.0)
+    if d >= influence:
+        return 0.0, 0.0
+    de = max(d, min_distance)
+    mag = gain * (1.0 / de - 1.0 / influence) / de**2
+    return mag * gx / norm, mag * gy / norm
+
+
+@njit(cache=True, nogil=True)
+def flow_at(
+    starts: FloatArray,
+    dirs: FloatArray,
+    lengths: FloatArray,
+    k1: float,
+    k2: float,
+    clamp: bool,
+    px: float,
+    py: float,
+    lo: int,
+    hi: int,
+) -> tuple[float, float, int]:
+    """Eq. (1) at one point ``(px, py)`` [m] over the segments ``lo <= i < hi`` ->
+    ``(fx, fy, i)``: the field [m] and the nearest segment (ties to the higher index), as
+    :meth:`FlowField.__call__` with ``progress=lo, horizon=hi-lo``."""
+    s = starts.shape[0]
+    lo = min(max(lo, 0), s - 1)
+    hi = min(max(hi, lo + 1), s)
+    best = np.inf
+    for i in range(lo, hi):
+        t = min(max((px - starts[i, 0]) * dirs[i, 0] + (py - starts[i, 1]) * dirs[i, 1], 0.0),
+                lengths[i])  # fmt: skip
+        d = np.hypot(px - starts[i, 0] - t * dirs[i, 0], py - starts[i, 1] - t * dirs[i, 1])
+        best = min(best, d)
+    k = lo
+    cx = 0.0
+    cy = 0.0
+    dk = 0.0
+    for i in range(lo, hi):
+        t = min(max((px - starts[i, 0]) * dirs[i, 0] + (py - starts[i, 1]) * dirs[i, 1], 0.0),
+                lengths[i])  # fmt: skip
+        qx = starts[i, 0] + t * dirs[i, 0]
+        qy = starts[i, 1] + t * dirs[i, 1]
+        d = np.hypot(px - qx, py - qy)
+        if d <= best + _TIE:
+            k, cx, cy, dk = i, qx, qy, d
+    nx, ny = dirs[k, 0], dirs[k, 1]
+    if clamp:
+        bx, by = cx - px, cy - py
+    else:
+        ax, ay = starts[k, 0] - px, starts[k, 1] - py
+        dot = ax * nx + ay * ny
+        bx, by = ax - dot * nx, ay - dot * ny
+    w = np.exp(-k1 * dk)
+    return (1.0 - w) * bx + k2 * w * nx, (1.0 - w) * by + k2 * w * ny, k
+
+
+@njit(cache=True, nogil=True)
+def pair_force_sum(
+    pkx: float,
+    pky: float,
+    mkx: float,
+    mky: float,
+    rk: float,
+    pj: FloatArray,
+    mj: FloatArray,
+    rj: FloatArray,
+    vj: FloatArray,
+    rho: float,
+    bounded: bool,
+    no_attraction: bool,
+    see_stationary: bool,
+    gap_gain: float,
+    gap_influence: float,
+    pass_on_right: bool,
+    pass_gain: float,
+    hx: float,
+    hy: float,
+    stack: FloatArray,
+    ox: float,
+    oy: float,
+    res: float,
+    safety_margin: float,
+    obstacle_margin: float,
+) -> FloatArray:
+    """The sum (2,) over the K peers of ``dipole-flow``'s extended pair force on agent ``k``.
+
+    Per peer: eq. (2) (:func:`dipole_pair_forces`, with ``d_min = max(rk + rj, 1e-3)`` when
+    ``bounded``), then :func:`without_attraction`, :func:`gap_repulsion` (``min_gap`` 0.02 m)
+    and :func:`pass_right`, each when its flag is set, in this order. The passing side of a
+    stationary peer (speed of ``vj`` below 0.05 m/s) is the left when the clearance (``stack``,
+    as :meth:`ObstacleField.distance`) at its right-hand passing point leaves less than
+    ``obstacle_margin`` and the left leaves more (:func:`~swarm.control.fields.passing_side`).
+    Agent ``k`` at ``(pkx, pky)`` [m] with moment ``(mkx, mky)`` [m] and unit heading
+    ``(hx, hy)``; peers' positions [m], moments [m], velocities ``vj`` [m/s], radii [m].
+    """
+    out = np.zeros(2)
+    for j in range(pj.shape[0]):
+        dx = pkx - pj[j, 0]
+        dy = pky - pj[j, 1]
+        r = np.hypot(dx, dy)
+        if r > _EPS:
+            ux, uy = dx / r, dy / r
+        else:
+            ux, uy = 0.0, 0.0
+        fx = 0.0
+        fy = 0.0
+        if r > _EPS:
+            r_eff = max(r, max(rk + rj[j], 1e-3)) if bounded else r
+            coef = 3.0 * rho / r_eff**4
+            a = mj[j, 0] * ux + mj[j, 1] * uy
+            b = mkx * ux + mky * uy
+            g = mj[j, 0] * mkx + mj[j, 1] * mky
+            fx = coef * (a * mkx + b * mj[j, 0] + (g - 5.0 * a * b) * ux)
+            fy = coef * (a * mky + b * mj[j, 1] + (g - 5.0 * a * b) * uy)
+        if no_attraction:
+            radial = fx * ux + fy * uy
+            if radial < 0.0:
+                fx -= radial * ux
+                fy -= radial * uy
+        if see_stationary:
+            gap = r - rk - rj[j]
+            if gap < gap_influence:
+                ge = max(gap, 0.02)
+                mag = gap_gain * (1.0 / ge - 1.0 / gap_influence) / ge**2
+                fx += mag * ux
+                fy += mag * uy
+        if pass_on_right:
+            side = 1.0
+            if np.hypot(vj[j, 0], vj[j, 1]) < 0.05:
+                reach = rj[j] + rk + safety_margin
+                rxp, ryp = pj[j, 0] + reach * hy, pj[j, 1] - reach * hx
+                lxp, lyp = pj[j, 0] - reach * hy, pj[j, 1] + reach * hx
+                r_room = bilinear(stack, ox, oy, res, rxp, ryp)[0] - rk
+                l_room = bilinear(stack, ox, oy, res, lxp, lyp)[0] - rk
+                if r_room < obstacle_margin and l_room > r_room:
+                    side = -1.0
+            radial = max(fx * ux + fy * uy, 0.0)
+            ahead = max(-(ux * hx + uy * hy), 0.0)
+            c = pass_gain * radial * ahead * side
+            fx += c * -uy
+            fy += c * ux
+        out[0] += fx
+        out[1] += fy
+    return out

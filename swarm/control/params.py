@@ -1,0 +1,195 @@
+"""Controller parameters: frozen dataclasses, validated on construction.
+
+Every field is a key of the scenario's ``[controller]`` table (see
+:func:`swarm.control.registry.params_from_mapping`); out-of-range values raise
+:class:`~swarm.core.errors.InputError` naming ``controller.<key>``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from swarm.control.neighbours import DEFAULT_NEIGHBOUR_RADIUS
+from swarm.core.errors import InputError
+
+__all__ = ["DipoleFlowParams", "DipoleParams", "FlowParams", "non_negative", "positive"]
+
+
+def positive(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(
+                f"must be a positive number, got {value!r}", field=f"controller.{name}"
+            )
+
+
+def non_negative(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(f"must be a number >= 0, got {value!r}", field=f"controller.{name}")
+
+
+@dataclass(frozen=True)
+class FlowParams:
+    """Parameters of the flow field controller (eq. 1 + obstacle repulsion).
+
+    Attributes:
+        k1: decay rate of eq. (1) [1/m]; the path term dominates within ~1/k1 of the path.
+        k2: along-path magnitude of eq. (1) [m].
+        obstacle_influence: distance [m] beyond which static obstacles do not repel.
+        obstacle_gain: Khatib gain [m^3] of the obstacle repulsion.
+        obstacle_min_distance: floor [m] on the obstacle distance (bounds the repulsion).
+        goal_tolerance: arrival radius [m].
+        slow_radius: within this distance [m] of the goal the speed is proportional to the
+            distance and the flow seeks the goal directly.
+    """
+
+    k1: float = 1.5
+    k2: float = 1.0
+    obstacle_influence: float = 1.0
+    obstacle_gain: float = 0.02
+    obstacle_min_distance: float = 0.1
+    goal_tolerance: float = 0.1
+    slow_radius: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive(
+            self,
+            "k1",
+            "k2",
+            "obstacle_influence",
+            "obstacle_min_distance",
+            "goal_tolerance",
+            "slow_radius",
+        )
+        non_negative(self, "obstacle_gain")
+        if self.obstacle_min_distance >= self.obstacle_influence:
+            raise InputError(
+                f"must be smaller than obstacle_influence={self.obstacle_influence}, "
+                f"got {self.obstacle_min_distance}",
+                field="controller.obstacle_min_distance",
+            )
+
+
+@dataclass(frozen=True)
+class DipoleParams(FlowParams):
+    """Parameters of the literal dipole flow field (eqs. 1-3); also those of :class:`FlowParams`.
+
+    Attributes:
+        alpha: weight of the unit flow direction in eq. (3) [-].
+        beta: weight of the summed dipole force in eq. (3) [-].
+        rho: dipole strength [m^2] (eq. 2); with |m| = 1 m the head-on repulsion
+            ``6 rho/d^4`` equals ``alpha`` at ``d = (6 rho beta/alpha)^(1/4)`` = 1.86 m by default.
+        moment_scale: ``m = moment_scale * v`` [s], so the moment is in metres.
+        neighbour_radius: peers farther than this (centre to centre) [m] are ignored.
+    """
+
+    alpha: float = 1.0
+    beta: float = 1.0
+    rho: float = 2.0
+    moment_scale: float = 1.0
+    neighbour_radius: float = DEFAULT_NEIGHBOUR_RADIUS
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive(self, "moment_scale", "neighbour_radius")
+        non_negative(self, "alpha", "beta", "rho")
+
+
+@dataclass(frozen=True)
+class DipoleFlowParams(DipoleParams):
+    """Parameters of ``"dipole-flow"``: the literal method plus switchable extensions.
+
+    Every extension is a flag (``docs/method.md`` gives the math, the reason and its measured
+    effect); the numbers below them are their parameters.
+
+    Attributes:
+        rho: dipole strength [m^2] (eq. 2), 0.5 instead of the literal controller's 2.0: the
+            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.32 m instead of
+            1.86 m (tuned on the suite for makespan; the gap repulsion and the safety filter,
+            not an early swerve, keep the robots apart; ``docs/method.md``).
+        bounded_near_field: floor the pair distance of eq. (2) at the sum of the two radii, so
+            the force cannot exceed its value at touching.
+        track_progress: the nearest segment of eq. (1) is searched only among the current
+            segment and the next one, and the index never decreases.
+        clamp_to_segment: eq. (1)'s return term points to the nearest point *of the
+            segment* instead of the foot on its infinite line (an agent pushed back past the
+            start of its current segment is pulled to it, not parked beside its extension).
+        extrapolate_peers: peers' positions are moved forward by ``velocity * age``.
+        no_attraction: the radial part of each pair force that pulls toward the peer is
+            dropped (followers in line and antiparallel neighbours no longer attract).
+        see_stationary: add :func:`~swarm.control.fields.gap_repulsion`, a short-range repulsion on
+            the surface gap that sees parked and dead robots.
+        gap_gain: its gain [m^3].
+        gap_influence: its range [m of surface gap].
+        pass_on_right: add :func:`~swarm.control.fields.pass_right`, turning the repulsion of peers
+            ahead toward the agent's right (breaks the symmetric head-on deadlock).
+        pass_gain: its gain [-] (1 = turned by up to 45 degrees).
+        speed_from_field: speed ``v_max * min(1, |F|)`` instead of ``v_max`` (eq. (3) before
+            normalisation): an agent whose flow is cancelled by repulsion slows down instead of
+            darting along a direction that flips every tick.
+        goal_braking: the speed within reach of the goal is ``sqrt(2 goal_accel d)`` (stops in
+            time with a constant deceleration) instead of ``v_max d / slow_radius``.
+        goal_accel: that deceleration [m/s^2].
+        fade_near_goal: within ``slow_radius`` of the goal the peer terms are scaled by
+            ``d / slow_radius``: the goal wins over the repulsion of robots parked next to it
+            (the safety filter still keeps the gap).
+        safety_filter: the closing-speed filter of :mod:`swarm.control.safety` on the command.
+        brake_accel: deceleration [m/s^2] the filter's closing-speed bounds assume (below the
+            actuator's bound, so a change of direction keeps some acceleration to spare).
+        max_accel: the actuator's acceleration bound [m/s^2] (the world's); the command is
+            kept within ``0.9 max_accel T`` of the current velocity.
+        safety_margin: gap [m] kept to other robots.
+        obstacle_margin: gap [m] kept to static obstacles.
+        control_period: smallest command period [s] the filter assumes (the measured interval
+            between commands is used when longer); a peer's data age is added per peer.
+        deadlock_recovery: after ``stuck_time`` s without ``stuck_progress`` m of progress along
+            the path, side-step to the right for ``recovery_time`` s.
+        stuck_time: [s].
+        stuck_progress: [m].
+        recovery_time: [s].
+    """
+
+    rho: float = 0.5
+    bounded_near_field: bool = True
+    track_progress: bool = True
+    clamp_to_segment: bool = True
+    extrapolate_peers: bool = True
+    no_attraction: bool = True
+    see_stationary: bool = True
+    gap_gain: float = 0.01
+    gap_influence: float = 0.8
+    pass_on_right: bool = True
+    pass_gain: float = 1.0
+    speed_from_field: bool = True
+    goal_braking: bool = True
+    goal_accel: float = 1.5
+    fade_near_goal: bool = True
+    safety_filter: bool = True
+    brake_accel: float = 2.5
+    max_accel: float = 3.0
+    safety_margin: float = 0.04
+    obstacle_margin: float = 0.03
+    control_period: float = 0.05
+    deadlock_recovery: bool = True
+    stuck_time: float = 3.0
+    stuck_progress: float = 0.3
+    recovery_time: float = 2.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive(
+            self,
+            "gap_influence",
+            "goal_accel",
+            "brake_accel",
+            "max_accel",
+            "control_period",
+            "stuck_time",
+            "stuck_progress",
+            "recovery_time",
+        )
+        non_negative(self, "gap_gain", "pass_gain", "safety_margin", "obstacle_margin")

@@ -1,0 +1,164 @@
+"""The scenario's types: what the launcher, the world and the agents agree on.
+
+:func:`swarm.scenario.loader.load_scenario` fills them from a TOML file (``docs/scenarios.md``);
+:func:`make_scenario` builds one in Python around a grid that is already in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from swarm.core.errors import InputError
+from swarm.core.grid import OccupancyGrid
+
+__all__ = [
+    "CLOCK_MODES",
+    "DEFAULT_AGENT_RADIUS",
+    "DEFAULT_MAX_SPEED",
+    "AgentSpec",
+    "ControllerSpec",
+    "NetworkSpec",
+    "Scenario",
+    "WorldSpec",
+    "make_scenario",
+    "read_scenario_map",
+]
+
+DEFAULT_AGENT_RADIUS = 0.3
+"""[m] radius of an agent that does not give one."""
+DEFAULT_MAX_SPEED = 1.0
+"""[m/s] speed limit of an agent that does not give one."""
+CLOCK_MODES = ("lockstep", "realtime")
+"""``[world] mode``: the world waits for every agent each tick, or keeps the wall clock."""
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent. Positions [m, world frame], radius [m], speed [m/s], times [s, simulated]."""
+
+    id: str
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    radius: float = DEFAULT_AGENT_RADIUS
+    max_speed: float = DEFAULT_MAX_SPEED
+    spawn_at: float = 0.0
+    fail_at: float | None = None
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The world's clock. ``dt`` physics step [s]; ``rate`` state broadcasts [Hz];
+    ``time_limit`` [s, simulated]; ``mode`` "lockstep" or "realtime"."""
+
+    dt: float = 0.01
+    rate: float = 20.0
+    time_limit: float = 120.0
+    mode: str = "lockstep"
+    realtime_factor: float = 1.0
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """Injected receive-side impairment of every message an agent receives."""
+
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    loss: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """``[controller]``: the controller's ``name`` and its parameters by key (validated by the
+    agent that makes the controller, :func:`swarm.control.registry.params_from_mapping`)."""
+
+    name: str = "dipole-flow"
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded, validated scenario. ``map_file`` is absolute; ``source`` is the TOML path."""
+
+    name: str
+    source: Path
+    map_file: Path
+    resolution: float | None
+    world: WorldSpec
+    controller: ControllerSpec
+    agents: tuple[AgentSpec, ...]
+    network: NetworkSpec = NetworkSpec()
+    origins: tuple[str, ...] = ()
+    """Per agent, where it was defined ("agents[3]" or "groups[1]"), for error messages."""
+    subdivide: int = 1
+    """``[map] subdivide = k`` (extension): every map cell is split into ``k x k`` cells of
+    ``resolution / k`` [m] before use; the map's extent in metres is unchanged."""
+    _grid_cache: dict[str, OccupancyGrid] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+
+    def load_grid(self) -> OccupancyGrid:
+        """The scenario's map as an :class:`~swarm.core.grid.OccupancyGrid` (loaded once,
+        cached; ``subdivide`` applied).
+
+        Raises :class:`~swarm.core.errors.InputError` naming ``map.file`` when the map cannot be
+        read.
+        """
+        cached = self._grid_cache.get("grid")
+        if cached is not None:
+            return cached
+        grid = read_scenario_map(self.map_file, self.resolution, self.source)
+        if self.subdivide > 1:
+            grid = grid.subdivide(self.subdivide)
+        self._grid_cache["grid"] = grid
+        return grid
+
+    def agent(self, agent_id: str) -> AgentSpec:
+        """The agent with ``agent_id``; ``KeyError`` if there is none."""
+        for spec in self.agents:
+            if spec.id == agent_id:
+                return spec
+        raise KeyError(agent_id)
+
+
+def read_scenario_map(map_file: Path, resolution: float | None, source: Path) -> OccupancyGrid:
+    from swarm.core.maps import load_map  # PIL only where a map is read
+
+    try:
+        return load_map(map_file, resolution=resolution)
+    except FileNotFoundError:
+        raise InputError(
+            f"map file not found: {map_file}",
+            file=str(source),
+            field="map.file",
+            fix="the path is relative to the scenario file's folder",
+        ) from None
+    except InputError as exc:
+        raise InputError(str(exc), file=str(source), field="map.file") from None
+
+
+def make_scenario(
+    name: str,
+    grid: OccupancyGrid,
+    agents: Sequence[AgentSpec],
+    *,
+    world: WorldSpec | None = None,
+    controller: ControllerSpec | None = None,
+    network: NetworkSpec | None = None,
+) -> Scenario:
+    """A scenario around ``grid`` (already in memory; its ``source`` stands for the map file),
+    for the in-process runner and scripts. No file is read; the checks of the loader are not
+    made (the world still refuses bodies that do not fit)."""
+    sc = Scenario(
+        name=name,
+        source=Path(f"<{name}>"),
+        map_file=Path(grid.source or f"<{name} map>"),
+        resolution=grid.resolution,
+        world=world or WorldSpec(),
+        controller=controller or ControllerSpec(),
+        agents=tuple(agents),
+        network=network or NetworkSpec(),
+    )
+    sc._grid_cache["grid"] = grid
+    return sc
