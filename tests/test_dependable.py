@@ -1,57 +1,44 @@
-"""The dependable ``dipole-flow`` in closed loop (World physics + Theta* + controllers, the
-harness of benchmarks/closed_loop.py): each defect of the literal method is fixed, and
-switching the fixing flag off brings the defect back."""
+"""The dependable ``dipole-flow`` through the real runtime (world and agent code over the
+in-process bus): each defect of the literal method is fixed, and switching the fixing flag off
+brings the defect back."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
+from runtime_cases import Outcome, case, outcome
 
+from swarm.bench.scenarios import perturbed_scenario
 from swarm.control.controllers.dipole_flow import DipoleFlowController
 from swarm.control.registry import make_controller
 from swarm.control.state import AgentState, Neighbours
 from swarm.core.grid import OccupancyGrid
 from swarm.core.maps import load_map
+from swarm.scenario.loader import load_scenario
+from swarm.scenario.overrides import perturb_starts
+from swarm.scenario.spec import AgentSpec
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _harness() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("closed_loop", ROOT / "benchmarks/closed_loop.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["closed_loop"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-cl = _harness()
 CORRIDOR = load_map(ROOT / "maps/corridor.png", resolution=0.1)  # 20 m x 2.4 m, walls 0.2 m
 OPEN = OccupancyGrid(np.zeros((100, 240), dtype=bool), resolution=0.1)  # 24 m x 10 m
 
 
 def run(
     grid: OccupancyGrid,
-    agents: list[Any],
+    agents: list[AgentSpec],
     *,
     limit: float = 40.0,
     params: dict[str, Any] | None = None,
-    controller: str = "dipole-flow",
-) -> Any:
-    case = cl.Case("test", grid, tuple(agents), time_limit=limit)
-    result, _ = cl.run_case(case, controller, params=params, jitter=0.0)
-    return result
+) -> Outcome:
+    return outcome(case(grid, agents, limit=limit, params=params))
 
 
-def headon() -> list[Any]:
+def headon() -> list[AgentSpec]:
     return [
-        cl.AgentCase("a1", (1.5, 1.2), (18.9, 1.2)),
-        cl.AgentCase("a2", (18.9, 1.2), (1.5, 1.2)),
+        AgentSpec("a1", (1.5, 1.2), (18.9, 1.2)),
+        AgentSpec("a2", (18.9, 1.2), (1.5, 1.2)),
     ]
 
 
@@ -78,10 +65,10 @@ def test_head_on_without_symmetry_breaking_never_passes() -> None:
 
 
 # ------------------------------------------------------------------ a parked robot
-def parked_on_path() -> list[Any]:
+def parked_on_path() -> list[AgentSpec]:
     return [
-        cl.AgentCase("parked", (10.0, 1.2), (12.0, 1.2), fail_at=0.0),  # parked at once
-        cl.AgentCase("a1", (1.5, 1.2), (18.9, 1.2)),
+        AgentSpec("parked", (10.0, 1.2), (12.0, 1.2), fail_at=0.05),  # parked at once
+        AgentSpec("a1", (1.5, 1.2), (18.9, 1.2)),
     ]
 
 
@@ -118,8 +105,8 @@ def test_follower_is_not_pulled_into_its_leader() -> None:
 
 def test_faster_follower_behind_a_slow_leader_never_touches_it() -> None:
     agents = [
-        cl.AgentCase("leader", (3.0, 1.2), (10.5, 1.2), max_speed=0.5),
-        cl.AgentCase("follower", (1.5, 1.2), (9.0, 1.2), max_speed=1.0),
+        AgentSpec("leader", (3.0, 1.2), (10.5, 1.2), max_speed=0.5),
+        AgentSpec("follower", (1.5, 1.2), (9.0, 1.2), max_speed=1.0),
     ]
     r = run(CORRIDOR, agents, limit=20.0)
     assert (r.arrived, r.agent_agent, r.agent_obstacle) == (2, 0, 0)
@@ -127,15 +114,16 @@ def test_faster_follower_behind_a_slow_leader_never_touches_it() -> None:
 
 # ------------------------------------------------------------------ many agents
 def test_circle_of_eight_all_arrive_without_contact() -> None:
-    r = cl.run_scenario(ROOT / "scenarios/circle8.toml", "dipole-flow", seed=3)
+    sc = perturbed_scenario(load_scenario(ROOT / "scenarios/circle8.toml"), 3, "dipole-flow")
+    r = outcome(sc, seed=3)
     assert (r.arrived, r.total, r.agent_agent, r.agent_obstacle) == (8, 8, 0, 0)
 
 
 def test_seeds_change_the_run() -> None:
-    case = cl.Case("headon", CORRIDOR, tuple(headon()), time_limit=6.0)
-    a, _ = cl.run_case(case, "dipole-flow", seed=1)
-    b, _ = cl.run_case(case, "dipole-flow", seed=1)
-    c, _ = cl.run_case(case, "dipole-flow", seed=2)
+    sc = case(CORRIDOR, headon(), limit=6.0)
+    a = outcome(perturb_starts(sc, 1))
+    b = outcome(perturb_starts(sc, 1))
+    c = outcome(perturb_starts(sc, 2))
     assert a.arrival_times == b.arrival_times and a.min_separation == b.min_separation
     assert a.min_separation != c.min_separation  # the start perturbation differs
 

@@ -25,6 +25,7 @@ SAMPLES: list[m.Message] = [
     m.SpawnRequest("a1", (1.0, 2.0), (3.0, 4.0), 0.3, 1.0, "flow", 4242),
     m.SpawnRequest("a1", (1.0, 2.0), (3.0, 4.0), 0.3, 1.0, "", None),
     m.SpawnReply("a1", True, "", 0.01, 20.0, "lockstep", 3, 0.15, 9, "flow", {"k1": 2.0}, 4.0),
+    m.SpawnReply("a1", True, controller="dipole-flow", params={"rho": 0.5, "pass_on_right": False}),
     m.SpawnReply("a1", False, "overlaps an obstacle"),
     m.Event("arrived", 12.5, 250, "a1", ""),
     m.Event("ended", 60.0, 1200),

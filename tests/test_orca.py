@@ -1,45 +1,24 @@
-"""The ORCA baseline (RVO2 via pyrvo) as a controller, in the closed-loop harness."""
+"""The ORCA baseline (RVO2 via pyrvo) as a controller, through the real runtime."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
+from runtime_cases import Outcome, case, outcome
 
 from swarm.control.controllers.orca import OrcaController, obstacle_polygons
 from swarm.control.registry import available_controllers, make_controller
 from swarm.control.state import AgentState, Neighbours
 from swarm.core.grid import OccupancyGrid
+from swarm.scenario.spec import AgentSpec
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _harness() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("closed_loop", ROOT / "benchmarks/closed_loop.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["closed_loop"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-cl = _harness()
 OPEN = OccupancyGrid(np.zeros((100, 240), dtype=bool), resolution=0.1)  # 24 m x 10 m
 
 
-def headon(params: dict[str, Any]) -> Any:
-    agents = (
-        cl.AgentCase("a1", (2.0, 5.0), (22.0, 5.0)),
-        cl.AgentCase("a2", (22.0, 5.0), (2.0, 5.0)),
-    )
-    result, _ = cl.run_case(
-        cl.Case("headon", OPEN, agents, time_limit=40.0), "orca", params=params, jitter=0.0
-    )
-    return result
+def headon(params: dict[str, Any]) -> Outcome:
+    agents = [AgentSpec("a1", (2.0, 5.0), (22.0, 5.0)), AgentSpec("a2", (22.0, 5.0), (2.0, 5.0))]
+    return outcome(case(OPEN, agents, limit=40.0, controller="orca", params=params))
 
 
 def test_registered_and_made_on_demand() -> None:

@@ -96,6 +96,14 @@ def register(subparsers: Any) -> None:
         metavar="NAME",
         help="scenario (file stem) of the Zenoh spot check, 'none' to skip (default paper_fig2)",
     )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="controller parameter for every run, e.g. rho=0.8 or pass_on_right=false "
+        "(repeatable; for sweeps and ablations)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the per-scenario figures")
     p.add_argument("--markdown", action="store_true", help="also print the table as markdown")
     p.add_argument(
@@ -110,17 +118,23 @@ def register(subparsers: Any) -> None:
 
 
 # ----------------------------------------------------------------------------- scenario
-def perturbed_scenario(scenario: Scenario, seed: int, controller: str) -> Scenario:
+def perturbed_scenario(
+    scenario: Scenario,
+    seed: int,
+    controller: str,
+    params: Mapping[str, float | bool] | None = None,
+) -> Scenario:
     """``scenario`` with the seeded starts of :func:`~swarm.scenario.overrides.perturb_starts`
     and ``controller``: the scenario's controller parameters are kept when it names the same
-    controller; ORCA gets ``seed``."""
-    params: dict[str, Any] = (
+    controller, ``params`` (``--param``) win over them; ORCA gets ``seed``."""
+    params_: dict[str, Any] = (
         dict(scenario.controller.params) if scenario.controller.name == controller else {}
     )
+    params_.update(params or {})
     if controller == "orca":
-        params["seed"] = seed
+        params_.setdefault("seed", seed)
     return scenario_with(
-        perturb_starts(scenario, seed), controller=ControllerSpec(name=controller, params=params)
+        perturb_starts(scenario, seed), controller=ControllerSpec(name=controller, params=params_)
     )
 
 
@@ -209,7 +223,12 @@ def run_metrics(record: Any, deadlock_time: float) -> dict[str, Any]:
 
 # -------------------------------------------------------------------------------- runs
 def run_one(
-    path: str, controller: str, seed: int, transport: str, out: str | None
+    path: str,
+    controller: str,
+    seed: int,
+    transport: str,
+    out: str | None,
+    params: Mapping[str, float | bool] | None = None,
 ) -> tuple[RunRecord, Scenario]:
     """One run of the scenario file ``path`` through :func:`swarm.runtime.run.run_scenario`:
     returns the record and the perturbed scenario it ran (a process run writes its folder at
@@ -217,7 +236,7 @@ def run_one(
     from swarm.runtime.run import run_scenario
     from swarm.scenario.loader import load_scenario
 
-    sc = perturbed_scenario(load_scenario(path), seed, controller)
+    sc = perturbed_scenario(load_scenario(path), seed, controller, params)
     folder = Path(out or f"runs/bench-scenarios/zenoh/{Path(path).stem}-{controller}-{seed}")
     result = run_scenario(
         sc, out=folder, seed=seed, transport=transport, progress=False, write=False
@@ -225,10 +244,13 @@ def run_one(
     return result.record, sc
 
 
-def _job(args: tuple[str, str, int, str, str | None, float, bool]) -> dict[str, Any]:
-    path, controller, seed, transport, out, deadlock_time, keep = args
+_Task = tuple[str, str, int, str, str | None, float, bool, dict[str, float | bool]]
+
+
+def _job(args: _Task) -> dict[str, Any]:
+    path, controller, seed, transport, out, deadlock_time, keep, params = args
     t0 = time.perf_counter()
-    record, sc = run_one(path, controller, seed, transport, out)
+    record, sc = run_one(path, controller, seed, transport, out, params)
     row = run_metrics(record, deadlock_time)
     row["file"] = path
     row["bench_wall"] = time.perf_counter() - t0
@@ -268,12 +290,15 @@ def run_bench(
     deadlock_time: float = 10.0,
     plots: bool = True,
     progress: bool = True,
+    params: Mapping[str, float | bool] | None = None,
 ) -> dict[str, Any]:
     """Run every file x controller x seed; returns ``{"runs": [...], "summary": [...]}`` and
-    writes the figures (``out/<scenario>.png``, first seed of each controller)."""
-    tasks = [
+    writes the figures (``out/<scenario>.png``, first seed of each controller). ``params``
+    override controller parameters in every run (``--param``)."""
+    extra = dict(params or {})
+    tasks: list[_Task] = [
         (f, c, s, transport, str(out / "zenoh" / f"{Path(f).stem}-{c}-{s}"), deadlock_time,
-         plots and s == 0)
+         plots and s == 0, extra)
         for f in files for c in controllers for s in range(seeds[c])
     ]  # fmt: skip
     rows: list[dict[str, Any]] = []
@@ -437,6 +462,31 @@ def zenoh_check(path: str, out: Path, deadlock_time: float) -> dict[str, Any]:
             "inproc": a, "zenoh": b, "zenoh_wall": wall, "agent_pids": pids}  # fmt: skip
 
 
+def _params(items: Sequence[str], controllers: Sequence[str]) -> dict[str, float | bool]:
+    """``--param KEY=VALUE`` items as a mapping (``true``/``false`` are booleans, anything else
+    a number), checked against every controller's parameters."""
+    from swarm.control.registry import params_from_mapping
+
+    out: dict[str, float | bool] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"expected KEY=VALUE, got {item!r}", field="--param")
+        text = raw.strip().lower()
+        if text in ("true", "false"):
+            out[key.strip()] = text == "true"
+            continue
+        try:
+            out[key.strip()] = float(raw)
+        except ValueError:
+            raise InputError(
+                f"not a number or a boolean: {raw!r}", field=f"--param {key}"
+            ) from None
+    for c in controllers:
+        params_from_mapping(c, out)  # unknown keys and bad values fail here, before any run
+    return out
+
+
 def _seeds(args: argparse.Namespace, controllers: Sequence[str]) -> dict[str, int]:
     out = {c: int(args.seeds) for c in controllers}
     for item in args.seeds_for:
@@ -540,12 +590,14 @@ def main(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.jobs < 1:
         raise InputError("must be >= 1", field="--seeds/--jobs")
     seeds = _seeds(args, controllers)
+    params = _params(args.param, controllers)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     result = run_bench(files, controllers, seeds, transport=args.transport,
                        jobs=min(args.jobs, os.cpu_count() or 1), out=out,
-                       deadlock_time=args.deadlock_time, plots=not args.no_plots)  # fmt: skip
+                       deadlock_time=args.deadlock_time, plots=not args.no_plots,
+                       params=params)  # fmt: skip
     check: dict[str, Any] | None = None
     hit = [f for f in files if Path(f).stem == args.zenoh_check]
     if args.zenoh_check != "none" and hit:

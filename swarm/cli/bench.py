@@ -1,7 +1,7 @@
 """``swarm bench NAME [options]``: the benchmarks, one module each in ``swarm/bench/NAME.py``.
 
 Each benchmark module provides ``register(subparsers)`` (adds its parser and sets ``func``), prints
-a table and writes JSON. Names whose module does not exist yet are skipped.
+a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-BENCHMARKS = ("planner", "runtime", "scenarios", "faults", "scale")
+BENCHMARKS = ("planner", "runtime", "scenarios", "faults")
 
 
 def register(subparsers: Any) -> None:
@@ -20,10 +20,4 @@ def register(subparsers: Any) -> None:
     sub = p.add_subparsers(dest="benchmark", metavar="NAME")
     sub.required = True
     for name in BENCHMARKS:
-        try:
-            module = import_module(f"swarm.bench.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"swarm.bench.{name}":
-                raise
-            continue  # benchmark not built yet
-        module.register(sub)
+        import_module(f"swarm.bench.{name}").register(sub)

@@ -420,9 +420,11 @@ def _dec_spawned(d: dict[str, Any], tag: str) -> SpawnReply:
     params_raw = _need(d, "params", dict, tag)
     params: dict[str, float] = {}
     for k, v in params_raw.items():
-        if not isinstance(k, str) or isinstance(v, bool) or not isinstance(v, int | float):
-            raise MessageError("field", f"{tag}: field 'params' must map names to numbers")
-        params[k] = _finite(v, f"params.{k}", tag)
+        if not isinstance(k, str) or not isinstance(v, int | float):
+            raise MessageError(
+                "field", f"{tag}: field 'params' must map names to numbers or booleans"
+            )
+        params[k] = v if isinstance(v, bool) else _finite(v, f"params.{k}", tag)
     return SpawnReply(
         id=_id(d, "id", tag),
         accepted=bool(_need(d, "accepted", bool, tag)),
