@@ -2,8 +2,9 @@
 
 This package owns the wire format (this module and :mod:`swarm.wire.keys`). Each message is a
 frozen dataclass; :func:`encode` turns it into bytes and :func:`decode` turns bytes back into a
-message or raises :class:`MessageError`, the one error for anything a receiver must drop (malformed, truncated,
-oversized, wrong protocol version, unknown type, missing or mistyped field, NaN/inf).
+message or raises :class:`MessageError`, the one error for anything a receiver must drop
+(malformed, truncated, oversized, wrong protocol version, unknown type, missing or mistyped
+field, NaN/inf).
 
 Wire layout: one msgpack map ``{"v": PROTOCOL_VERSION, "t": <type tag>, ...fields}``. Numeric
 arrays travel as raw little-endian bytes (``float64`` for positions, velocities, radii and
