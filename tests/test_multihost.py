@@ -3,9 +3,9 @@
 Hosts: ``router`` (``swarm router``), ``world`` (``swarm world``, client of the router) and two
 agent hosts (``swarm agent --scenario S --slot auto``, clients connecting only by TCP to the
 router's address), all with the command lines and environment of ``docker-compose.yml`` (host
-names replaced by addresses, the scenario by a small one). The bridge lives in a namespace of its own, so the
-test adds nothing to the host's own network: every link, address and nft rule is inside
-namespaces it created (addresses in 198.18.0.0/15, the range reserved for benchmarks), and
+names replaced by addresses, the scenario by a small one). The bridge lives in a namespace of
+its own, so the test adds nothing to the host's own network: every link, address and nft rule
+is inside namespaces it created (addresses in 198.18.0.0/15, the range reserved for benchmarks), and
 the host's links, addresses and ruleset are compared before and after.
 
 Then one agent host is cut off with nft (drop everything in its namespace): the world must
