@@ -12,7 +12,7 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev,orca]'
-	$(BIN)/python -m swarm.warmup
+	$(BIN)/python -m swarm.runtime.warmup
 	touch $(STAMP)
 
 # `make .venv` makes the environment alone.
@@ -36,9 +36,10 @@ bench: $(STAMP)
 	$(BIN)/swarm bench planner
 
 lint: $(STAMP)
-	$(BIN)/ruff check swarm world tests benchmarks
-	$(BIN)/ruff format --check swarm world tests benchmarks
+	$(BIN)/ruff check swarm world tests
+	$(BIN)/ruff format --check swarm world tests
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -1,6 +1,6 @@
 """dipole-swarm: decentralised, dependable path planning for many mobile robots.
 
-Public API (see CONTRACT.md)::
+Public API (see ``docs/contract.md``)::
 
     from swarm import load_map, plan, NoPathError
     grid = load_map("maps/den312d.map", resolution=1.0)
@@ -18,9 +18,20 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from swarm.core.grid import MapError, OccupancyGrid
     from swarm.core.maps import load_map
-    from swarm.planning.thetastar import NoPathError, Path, ThetaStar, plan
+    from swarm.planning.thetastar import NoPathError, PlannedPath, ThetaStar, plan
 
-__all__ = ["MapError", "NoPathError", "OccupancyGrid", "Path", "ThetaStar", "load_map", "plan"]
+    Path = PlannedPath
+
+__all__ = [
+    "MapError",
+    "NoPathError",
+    "OccupancyGrid",
+    "Path",
+    "PlannedPath",
+    "ThetaStar",
+    "load_map",
+    "plan",
+]
 __version__ = "0.1.0"
 
 _LAZY = {
@@ -28,13 +39,15 @@ _LAZY = {
     "OccupancyGrid": "swarm.core.grid",
     "load_map": "swarm.core.maps",
     "plan": "swarm.planning.thetastar",
-    "Path": "swarm.planning.thetastar",
+    "PlannedPath": "swarm.planning.thetastar",
     "ThetaStar": "swarm.planning.thetastar",
     "NoPathError": "swarm.planning.thetastar",
 }
 
 
 def __getattr__(name: str) -> Any:
+    if name == "Path":  # the planner's result type under its earlier name
+        name = "PlannedPath"
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'swarm' has no attribute {name!r}")

@@ -25,7 +25,7 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -68,7 +68,7 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _scen(path: FsPath) -> list[tuple[int, int, int, int, float]]:
+def _scen(path: Path) -> list[tuple[int, int, int, int, float]]:
     rows = []
     for line in path.read_text().splitlines()[1:]:
         if line.strip():
@@ -78,7 +78,7 @@ def _scen(path: FsPath) -> list[tuple[int, int, int, int, float]]:
 
 
 def _reference(
-    base: FsPath, name: str, queries: list[tuple[int, int, int, int, float]]
+    base: Path, name: str, queries: list[tuple[int, int, int, int, float]]
 ) -> list[float]:
     if MAPS[name] != "anya-benchmark":
         return [q[4] for q in queries]
@@ -90,7 +90,7 @@ def _reference(
 
 
 def _first_call(
-    map_file: FsPath, start: tuple[float, float], goal: tuple[float, float]
+    map_file: Path, start: tuple[float, float], goal: tuple[float, float]
 ) -> dict[str, float]:
     code = (
         "import time\n"
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     from swarm.core.maps import load_map
     from swarm.planning.thetastar import ThetaStar
 
-    data = FsPath(args.data)
+    data = Path(args.data)
     if not data.is_dir():
         raise InputError("no such folder", field="--data", fix="point it at the any-angle data set")
     if args.queries < 1 or args.baseline_queries < 0:
@@ -257,7 +257,7 @@ def run(args: argparse.Namespace) -> int:
         f"load map {fc['load_map_s'] * 1e3:.0f} ms, first plan {fc['first_plan_s'] * 1e3:.0f} ms, "
         f"total {fc['total_s'] * 1e3:.0f} ms"
     )
-    out = FsPath(args.out)
+    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
     console.print(f"wrote {out}")

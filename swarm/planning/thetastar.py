@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm.core.grid import OccupancyGrid
 
-__all__ = ["NoPathError", "Path", "ThetaStar", "plan"]
+__all__ = ["NoPathError", "PlannedPath", "ThetaStar", "plan"]
 
 # Unit moves in the order of the bits of the neighbour mask.
 _DX = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
@@ -65,7 +65,7 @@ class NoPathError(Exception):
 
 
 @dataclass(frozen=True, eq=False)
-class Path:
+class PlannedPath:
     """A planned path.
 
     Attributes:
@@ -505,7 +505,7 @@ class ThetaStar:
         return np.array(sorted(ids), dtype=np.int64)
 
     # ------------------------------------------------------------------ public
-    def plan(self, start: ArrayLike, goal: ArrayLike) -> Path:
+    def plan(self, start: ArrayLike, goal: ArrayLike) -> PlannedPath:
         """Shortest any-angle path from ``start`` to ``goal`` [m, world frame].
 
         Raises:
@@ -516,7 +516,7 @@ class ThetaStar:
         s = self._check_point("start", start)
         t = self._check_point("goal", goal)
         if np.array_equal(s, t):
-            return Path(np.stack([s, t]), 0.0)
+            return PlannedPath(np.stack([s, t]), 0.0)
         res = self.grid.resolution
         origin = np.asarray(self.grid.origin, dtype=np.float64)
         qs = (s - origin) / res
@@ -558,7 +558,7 @@ class ThetaStar:
         qt: NDArray[np.float64],
         s: NDArray[np.float64],
         t: NDArray[np.float64],
-    ) -> Path:
+    ) -> PlannedPath:
         nlat = self._kind.shape[0]
         lat = np.stack([ids % self._w1, ids // self._w1], axis=1).astype(np.float64)
         lat[ids == nlat] = qs
@@ -571,10 +571,12 @@ class ThetaStar:
         way[-1] = t
         length = float(np.sum(np.hypot(*np.diff(way, axis=0).T)))
         way.setflags(write=False)
-        return Path(way, length)
+        return PlannedPath(way, length)
 
 
-def plan(grid: OccupancyGrid, start: ArrayLike, goal: ArrayLike, radius: float = 0.0) -> Path:
+def plan(
+    grid: OccupancyGrid, start: ArrayLike, goal: ArrayLike, radius: float = 0.0
+) -> PlannedPath:
     """Theta* path from ``start`` to ``goal`` [m, world frame] for a disc robot of ``radius`` [m].
 
     Convenience for a single query; keep a :class:`ThetaStar` to plan many on the same map.
