@@ -126,6 +126,17 @@ def _report(out: Path) -> dict[str, Any]:
     return data
 
 
+def _victim_lost_the_others_arrived(world: subprocess.Popen[str], out: Path, procs: Procs) -> None:
+    """Stop the world and check its report: a1 and a2 arrived, v lost, no contact; every
+    process gone."""
+    _stop_world(world)
+    rep = _report(out)
+    status = {a["id"]: a["status"] for a in rep["agents"]}
+    assert status == {"a1": "arrived", "a2": "arrived", "v": "lost"}
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    _all_gone(procs)
+
+
 def _cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
@@ -164,12 +175,7 @@ def test_killed_agent_is_lost_within_a_second(
     assert latency < 1.0
     for aid, p in others.items():
         assert p.wait(TIMEOUT) == 0, (aid, p.stderr.read() if p.stderr else "")
-    _stop_world(world)
-    rep = _report(out)
-    status = {a["id"]: a["status"] for a in rep["agents"]}
-    assert status == {"a1": "arrived", "a2": "arrived", "v": "lost"}
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
-    _all_gone(procs)
+    _victim_lost_the_others_arrived(world, out, procs)
 
 
 def test_frozen_agent_is_lost_within_the_lease_and_exits_3_when_resumed(
@@ -198,12 +204,7 @@ def test_frozen_agent_is_lost_within_the_lease_and_exits_3_when_resumed(
     p_end = lst.position("v")
     assert p_lost is not None and p_end is not None
     assert float(np.hypot(*(p_end - p_lost))) < 0.5  # braked and parked, not driven again
-    _stop_world(world)
-    rep = _report(out)
-    status = {a["id"]: a["status"] for a in rep["agents"]}
-    assert status == {"a1": "arrived", "a2": "arrived", "v": "lost"}
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
-    _all_gone(procs)
+    _victim_lost_the_others_arrived(world, out, procs)
 
 
 def test_world_killed_and_restarted_agents_wait_quietly_then_respawn_and_arrive(

@@ -9,11 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.typing import NDArray
+from test_obstacles import rasterise as rasterise_cells
 
 from swarm.core.grid import OccupancyGrid
 from swarm.core.maps import load_map
 from swarm.core.obstacles import rectangles
-from world.physics import World, min_surface_gap
+from world.gaps import min_surface_gap
+from world.physics import World
 
 BENCH = Path(__file__).resolve().parents[1] / "maps" / "benchmarks" / "anyangle" / "anya-benchmark"
 
@@ -365,14 +367,7 @@ def far_wall_grid() -> OccupancyGrid:
 
 def rasterise(boxes: NDArray[np.float64], shape: tuple[int, int]) -> NDArray[np.int64]:
     """How many of ``boxes`` [m, cells of 1 m from the origin] cover each cell."""
-    cells = np.round(boxes).astype(np.int64)
-    count = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
-    ix0, iy0, ix1, iy1 = cells.T
-    np.add.at(count, (iy0, ix0), 1)
-    np.add.at(count, (iy0, ix1), -1)
-    np.add.at(count, (iy1, ix0), -1)
-    np.add.at(count, (iy1, ix1), 1)
-    return count.cumsum(0).cumsum(1)[: shape[0], : shape[1]]
+    return rasterise_cells(np.round(boxes).astype(np.int64), shape)
 
 
 def assert_active_shapes_exact(world: World) -> None:

@@ -1,18 +1,8 @@
 """Property tests of the Theta* planner on random small maps (hypothesis, derandomized).
 
-Everything the planner is compared with is re-implemented here from the rules alone, without
-the planner's line-of-sight kernel:
-
-* :func:`path_violations` checks a path exactly, in integer arithmetic (coordinates are scaled by
-  a power of two until they are integers): no segment meets the open square of a blocked cell
-  (separating axes), no segment runs along an edge between two blocked cells (the outside
-  counts as blocked), no segment passes through a double corner, the path does not pass
-  through a double corner at a waypoint, and a start/goal on a double corner leaves/enters
-  through its lower-right cell (upper-right if that one is blocked).
-* :func:`octile_length` is a plain Dijkstra over the 8-connected corner lattice (no corner
-  cutting) between the same continuous points, joined to the corners of their cells.
-
-The checker lives in ``pathcheck.py``, shared with the ground-truth test.
+The planner is compared with an independent exact path checker and an 8-connected reference
+search, re-implemented from the rules alone (``pathcheck.py``, shared with the ground-truth
+test; its docstring lists the rules).
 """
 
 from __future__ import annotations

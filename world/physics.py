@@ -60,17 +60,9 @@ from swarm.core.obstacles import border, rectangles
 from world.batch import read_bodies, write_velocities
 from world.contacts import ContactLog
 from world.gaps import grid_obstacle_gap, min_surface_gap, spawn_refusal
-from world.tiles import ACTIVATION_SAFETY, LazyObstacles
+from world.tiles import LazyObstacles
 
-__all__ = [
-    "ACTIVATION_SAFETY",
-    "AGENT",
-    "LAZY_OBSTACLE_THRESHOLD",
-    "OBSTACLE",
-    "World",
-    "WorldState",
-    "min_surface_gap",
-]
+__all__ = ["AGENT", "LAZY_OBSTACLE_THRESHOLD", "OBSTACLE", "World", "WorldState"]
 
 AGENT = 1
 """Collision type of agent discs."""

@@ -102,17 +102,7 @@ def dipole_force(
             A distance [m] (scalar, or (K,) one per pair) bounds the near field: ``|d|`` is
             replaced by ``max(|d|, d_min)`` in the magnitude, the direction is kept.
     """
-    dm = _check_dmin(d_min)
-    pk = np.asarray(p_k, dtype=np.float64).reshape(2)
-    mk = np.asarray(m_k, dtype=np.float64).reshape(2)
-    pj = np.asarray(p_j, dtype=np.float64).reshape(-1, 2)
-    mj = np.asarray(m_j, dtype=np.float64).reshape(-1, 2)
-    if len(pj) != len(mj):
-        raise ValueError(f"p_j and m_j must have the same length, got {len(pj)} and {len(mj)}")
-    if len(pj) == 0:
-        return np.zeros(2)
-    terms = _pair_terms(pk[None, :] - pj, mk[None, :], mj, float(rho), dm)
-    out: FloatArray = terms.sum(axis=0)
+    out: FloatArray = dipole_pair_forces(p_k, m_k, p_j, m_j, rho, d_min=d_min).sum(axis=0)
     return out
 
 

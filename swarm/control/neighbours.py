@@ -34,18 +34,7 @@ def near_arrays(
     returned positions are the moved ones). Non-finite or negative ages count as 0."""
     if len(peers) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-    own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
-    idx, pos = _select(
-        peers.positions,
-        peers.velocities,
-        peers.radii,
-        peers.ages,
-        own,
-        float(me.position[0]),
-        float(me.position[1]),
-        float(radius),
-        bool(extrapolate),
-    )
+    idx, pos = _pick(me, peers, radius, extrapolate)
     ages = peers.ages[idx]
     ages = np.where(np.isfinite(ages), np.maximum(ages, 0.0), 0.0)
     return pos, peers.velocities[idx], peers.radii[idx], ages
@@ -54,11 +43,24 @@ def near_arrays(
 def select_neighbours(
     me: AgentState, peers: Neighbours, radius: float, *, extrapolate: bool
 ) -> Neighbours:
-    """:func:`near_arrays` as :class:`~swarm.control.state.Neighbours` (ids kept)."""
+    """:func:`near_arrays` as :class:`~swarm.control.state.Neighbours` (ids and ages kept)."""
     if len(peers) == 0:
         return peers
+    idx, pos = _pick(me, peers, radius, extrapolate)
+    return Neighbours(
+        tuple(peers.ids[i] for i in idx),
+        pos,
+        peers.velocities[idx],
+        peers.radii[idx],
+        peers.ages[idx],
+    )
+
+
+def _pick(
+    me: AgentState, peers: Neighbours, radius: float, extrapolate: bool
+) -> tuple[NDArray[np.int64], FloatArray]:
     own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
-    idx, pos = _select(
+    return _select(
         peers.positions,
         peers.velocities,
         peers.radii,
@@ -68,13 +70,6 @@ def select_neighbours(
         float(me.position[1]),
         float(radius),
         bool(extrapolate),
-    )
-    return Neighbours(
-        tuple(peers.ids[i] for i in idx),
-        pos,
-        peers.velocities[idx],
-        peers.radii[idx],
-        peers.ages[idx],
     )
 
 
