@@ -5,7 +5,8 @@ Every sub-command lives in ``swarm/commands/<name>.py`` and provides
 parsed ``argparse.Namespace`` and returning the exit status). Heavy imports stay inside ``func``
 so that ``swarm --help`` is fast.
 
-Exit status (CONTRACT.md): 0 done, 1 internal failure, 2 bad input, 3 agent could not arrive.
+Exit status (``docs/contract.md``): 0 done, 1 internal failure, 2 bad input, 3 agent could not
+arrive.
 """
 
 from __future__ import annotations

@@ -188,7 +188,7 @@ def _config(
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the agent of ``args``; returns its exit status (CONTRACT.md: 0 arrived, 3 not
+    """Run the agent of ``args``; returns its exit status (``docs/contract.md``: 0 arrived, 3 not
     arrived with the reason on stderr; bad input raises :class:`InputError`, exit 2)."""
     import sys
 

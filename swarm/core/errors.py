@@ -1,4 +1,4 @@
-"""Error types shared by every command, and the exit statuses of CONTRACT.md."""
+"""Error types shared by every command, and the exit statuses of ``docs/contract.md``."""
 
 from __future__ import annotations
 

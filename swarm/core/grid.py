@@ -1,6 +1,6 @@
 """The occupancy grid: one type for every map, every planner and every field.
 
-Conventions (see CONTRACT.md):
+Conventions (see ``docs/contract.md``):
 
 * ``occupied[iy, ix]`` is ``True`` for a blocked cell. Row ``iy = 0`` is the *bottom* row, so the
   array is indexed in the world frame (x right, y up), not in image order.

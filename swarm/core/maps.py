@@ -24,7 +24,7 @@ One validating loader, :func:`load_map`, chooses the format by the file suffix:
   of ``W`` characters; a cell is free iff its character is one of ``.GS``. LF and CRLF line
   endings are accepted. MovingAI cell (column ``c``, row ``r``), row 0 at the top, becomes
   ``occupied[H - 1 - r, c]``; with ``resolution=1`` and no origin it is the square
-  ``[c, c+1] x [H-r-1, H-r]`` (CONTRACT.md). ``resolution`` defaults to 1.0 m/cell.
+  ``[c, c+1] x [H-r-1, H-r]`` (``docs/contract.md``). ``resolution`` defaults to 1.0 m/cell.
 
 Every failure raises :class:`~swarm.core.grid.MapError` (an
 :class:`~swarm.core.errors.InputError`) whose message names the file, the field where there is

@@ -13,7 +13,7 @@ Search graph
     of the paper), otherwise parent ``s`` (path 1). The heuristic is the Euclidean distance to the
     goal. A straight start-goal line of sight is tried first.
 
-Line of sight (the rules of the GPPC any-angle track and of CONTRACT.md)
+Line of sight (the rules of the GPPC any-angle track and of ``docs/contract.md``)
     1. a segment never enters the interior of a blocked cell;
     2. it never runs along an edge shared by two blocked cells (outside the map counts as
        blocked, so never along the border next to a blocked cell);

@@ -59,7 +59,7 @@ def _jsonable(value: object) -> object:
 
 
 def report_dict(record: RunRecord) -> dict[str, Any]:
-    """The content of ``report.json``: the CONTRACT keys plus extras.
+    """The content of ``report.json``: the keys of ``docs/contract.md`` plus extras.
 
     Extras: ``mode``; ``mean_time_to_goal`` [s] over arrived agents; ``path_ratio``, the mean of
     driven / planned length over arrived agents with a planned length; per agent ``spawn_time``,
