@@ -1,4 +1,5 @@
-"""Fixtures for the runtime tests: real processes, ended by pid whatever happens."""
+"""Fixtures for the runtime tests: real processes, ended by pid whatever happens; the
+hypothesis profile."""
 
 from __future__ import annotations
 
@@ -12,6 +13,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run (CI must not fail at random); examples that
+# once failed are pinned with @example where they are found.
+settings.register_profile("repeatable", derandomize=True)
+settings.load_profile("repeatable")
 
 ROOT = Path(__file__).resolve().parents[1]
 OPEN_MAP = ROOT / "maps" / "open.png"

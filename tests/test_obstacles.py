@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from numpy.typing import NDArray
@@ -159,6 +159,8 @@ def test_tile_obstacles_partition_and_bounds() -> None:
     arrays(np.float64, st.tuples(st.integers(0, 12), st.just(2)), elements=st.floats(-3.0, 25.0)),
     st.floats(0.0, 6.0),
 )
+@example(np.array([[2.5, 2.5]]), 0.0)  # exactly on a tile corner: the tiles around it are near
+@example(np.array([[0.0, 2.5], [2.5, 2.5]]), 0.0)
 def test_near_matches_the_max_norm_distance(points: NDArray[np.float64], margin: float) -> None:
     grid = OccupancyGrid(np.zeros((17, 21), dtype=bool), resolution=1.0, origin=(0.5, -0.5))
     tiles = tile_obstacles(grid, 3)

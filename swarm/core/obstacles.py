@@ -42,6 +42,8 @@ __all__ = [
     "tiled_cell_rectangles",
 ]
 
+_CLOSED = 1e-9  # [m] a tile this much beyond the margin still counts as near
+
 
 def _merge_rows(occupied: NDArray[np.bool_]) -> NDArray[np.int64]:
     """Run-length per row, then merge runs with the same ``[ix0, ix1)`` in consecutive rows.
@@ -214,7 +216,9 @@ class ObstacleTiles:
         if not (np.isfinite(margin) and margin >= 0):
             raise ValueError(f"margin must be a finite number of metres >= 0, got {margin!r}")
         q = (p - np.asarray(self.origin)) / self.size
-        m = margin / self.size
+        # closed, up to _CLOSED [m]: a point exactly on a tile border (or margin away from it)
+        # also marks the tile on the other side
+        m = (margin + _CLOSED) / self.size
         tx0 = np.clip(np.floor(q[:, 0] - m), 0, ntx - 1).astype(np.int64)
         tx1 = np.clip(np.floor(q[:, 0] + m), 0, ntx - 1).astype(np.int64)
         ty0 = np.clip(np.floor(q[:, 1] - m), 0, nty - 1).astype(np.int64)
