@@ -4,7 +4,7 @@ Public API (see ``docs/contract.md``)::
 
     from swarm import load_map, plan, NoPathError
     grid = load_map("maps/den312d.map", resolution=1.0)
-    path = plan(grid, start=(3.5, 10.5), goal=(40.5, 22.5), radius=0.0)
+    path = plan(grid, start=(3.5, 70.5), goal=(40.5, 22.5), radius=0.0)
 
 Heavy modules (the numba planner, zenoh, pymunk) are imported on first use, so ``import swarm``
 stays cheap.

@@ -1,4 +1,5 @@
-"""The physics of swarm.control.fields pinned: eq. (1), the obstacle repulsion, eq. (2), eq. (3)."""
+"""The fields pinned (swarm.control.static_field, swarm.control.dipole_field): eq. (1), the
+obstacle repulsion, eq. (2), eq. (3)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Receive-side network impairment: the wrapper's statistics, and a realtime run through it.
 
-The statistics use :class:`~swarm.transport.base.InProcTransport` with a hand-stepped clock, so they
-check the wrapper itself; the run uses real processes over Zenoh on loopback.
+The statistics use :class:`~swarm.transport.inproc.InProcTransport` with a hand-stepped clock, so
+they check the wrapper itself; the run uses real processes over Zenoh on loopback.
 """
 
 from __future__ import annotations

@@ -15,8 +15,12 @@ from swarm.control.dipole_field import extended_pair_forces
 from swarm.control.fields_numba import flow_at, obstacle_repulsion_at, pair_force_sum
 from swarm.control.neighbours import near_arrays
 from swarm.control.params import DipoleFlowParams
-from swarm.control.safety import filter_velocity, obstacle_constraints
-from swarm.control.safety_numba import filter_velocity_kernel, obstacle_constraints_kernel
+from swarm.control.safety import filter_velocity, half_plane_qp, obstacle_constraints
+from swarm.control.safety_numba import (
+    filter_velocity_kernel,
+    half_plane_qp_kernel,
+    obstacle_constraints_kernel,
+)
 from swarm.control.state import AgentState, Neighbours
 from swarm.control.static_field import FlowField, ObstacleField
 from swarm.core.grid import OccupancyGrid
@@ -145,3 +149,18 @@ def test_neighbour_selection_equals_a_numpy_filter(seed: int, extrapolate: bool)
     keep = np.isfinite(moved).all(axis=1) & (np.hypot(*moved.T) <= 4.0)
     keep[-1] = False
     np.testing.assert_allclose(got, moved[keep])
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_half_plane_qp_equals_numpy(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        k = int(rng.integers(0, 7))
+        ang = rng.uniform(0, 2 * np.pi, k)
+        n = np.column_stack([np.cos(ang), np.sin(ang)])
+        b = rng.uniform(-0.5, 1.0, k)
+        hard = rng.random(k) < 0.3
+        v = rng.uniform(-1.5, 1.5, 2)
+        ref = half_plane_qp(v, n, b, hard)
+        fast = half_plane_qp_kernel(v[0], v[1], n, b, hard)
+        np.testing.assert_allclose(fast, ref, atol=1e-12)

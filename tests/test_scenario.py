@@ -130,9 +130,9 @@ time_limit = 30
 mode = "realtime"
 realtime_factor = 2.0
 [controller]
-name = "flow"
+name = "dipole-flow"
 k1 = 2
-smooth = true
+pass_on_right = false
 [network]
 delay_ms = 20
 jitter_ms = 5
@@ -151,8 +151,8 @@ fail_at = 3.5
     assert scenario.name == "all"
     assert scenario.world.dt == 0.02 and scenario.world.mode == "realtime"
     assert scenario.world.realtime_factor == 2.0
-    assert scenario.controller.name == "flow"
-    assert scenario.controller.params == {"k1": 2.0, "smooth": True}
+    assert scenario.controller.name == "dipole-flow"
+    assert scenario.controller.params == {"k1": 2.0, "pass_on_right": False}
     assert scenario.network.delay_ms == 20 and scenario.network.loss == 0.1
     (a,) = scenario.agents
     assert (a.id, a.radius, a.max_speed, a.spawn_at, a.fail_at) == ("x", 0.25, 0.5, 1.0, 3.5)
@@ -410,3 +410,26 @@ def test_apply_overrides(tmp_path: Path) -> None:
         apply_overrides(scenario, loss=2.0)
     with pytest.raises(InputError, match=r"--mode.*lockstep"):
         apply_overrides(scenario, mode="fast")
+
+
+@pytest.mark.parametrize(
+    ("table", "field"),
+    [
+        ('name = "dipole-flo"', r"controller\.name: unknown controller 'dipole-flo'.*dipole-flow"),
+        ("rhoo = 2", r"controller\.rhoo: unknown parameter 'rhoo'.*did you mean 'rho'"),
+        ("rho = -1", r"controller\.rho"),
+        ('name = "flow"\nrho = 1', r"controller\.rho: unknown parameter 'rho' for .*'flow'"),
+    ],
+)
+def test_a_bad_controller_table_is_refused_at_load(tmp_path: Path, table: str, field: str) -> None:
+    # refused here, with the file and the key, not later in every agent process
+    path = _scenario(tmp_path, f"[controller]\n{table}\n" + AGENT)
+    with pytest.raises(InputError, match=field) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+def test_an_unknown_controller_override_is_refused(tmp_path: Path) -> None:
+    scenario = load_scenario(_scenario(tmp_path, AGENT))
+    with pytest.raises(InputError, match=r"--controller: unknown controller 'orc'.*'orca'"):
+        apply_overrides(scenario, controller="orc")

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.control.neighbours import DEFAULT_NEIGHBOUR_RADIUS
+from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.grid import OccupancyGrid
 from swarm.results.record import AgentStatus, RunRecord
 from swarm.scenario.spec import AgentSpec, Scenario
@@ -529,8 +529,8 @@ class WorldProcess:
     def _end(self, reason: str) -> None:
         if self.finished:
             return
-        for a in self._running():
-            a.status = "timeout" if self._time_up() else a.status
+        for a in self._running():  # still driving when the run ended, for whatever reason
+            a.status = "timeout"
             a.reason = reason
         for _req, q in self._pending:
             q.reply(m.encode(m.SpawnReply(_req.id, False, "the run has ended")))

@@ -20,7 +20,7 @@ its first tick for the scenario's agents to arrive.
 ``--slot N`` (1-based index into the scenario's agents, as a compose replica number) or
 ``--slot ID`` (an agent id) pins the slot; ``SWARM_SLOT`` gives the default. The world runs
 the same scenario. This module is the claiming logic only; the command line is
-``swarm/commands/agent.py``.
+``swarm/cli/agent.py``.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ ENV_VARS: dict[str, str] = {
     "(--slot; default auto)",
 }
 """Environment variables of ``swarm agent``'s scenario slot (the Zenoh ones and ``SWARM_NAME``
-are in :data:`swarm.transport.zenoh.ENV_VARS`)."""
+are in :data:`swarm.cli.options.ENV_VARS`)."""
 
 AgentFactory = Callable[[AgentSpec, Transport, float], "AgentProcess"]
 """Builds the agent of a claimed slot: ``(spec, transport, connect_timeout [s]) -> agent``."""

@@ -1,6 +1,6 @@
 """The ``swarm`` command line: one entry point, one sub-command module each.
 
-Every sub-command lives in ``swarm/commands/<name>.py`` and provides
+Every sub-command lives in ``swarm/cli/<name>.py`` and provides
 ``register(subparsers) -> None``, which adds its parser and sets ``func`` (a callable taking the
 parsed ``argparse.Namespace`` and returning the exit status). Heavy imports stay inside ``func``
 so that ``swarm --help`` is fast.

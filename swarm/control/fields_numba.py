@@ -160,7 +160,7 @@ def pair_force_sum(
     and :func:`pass_right`, each when its flag is set, in this order. The passing side of a
     stationary peer (speed of ``vj`` below 0.05 m/s) is the left when the clearance (``stack``,
     as :meth:`ObstacleField.distance`) at its right-hand passing point leaves less than
-    ``obstacle_margin`` and the left leaves more (:func:`~swarm.control.fields.passing_side`).
+    ``obstacle_margin`` and the left leaves more (:func:`~swarm.control.dipole_field.passing_side`).
     Agent ``k`` at ``(pkx, pky)`` [m] with moment ``(mkx, mky)`` [m] and unit heading
     ``(hx, hy)``; peers' positions [m], moments [m], velocities ``vj`` [m/s], radii [m].
     """

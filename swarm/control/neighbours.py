@@ -1,10 +1,10 @@
 """The one neighbour selection and the one default neighbour radius.
 
-Every controller that reacts to other agents picks them with :func:`select_neighbours` (or its
-array form :func:`near_arrays`) and its own ``neighbour_radius`` parameter, whose default is
-:data:`DEFAULT_NEIGHBOUR_RADIUS`. The world advertises the same value in its spawn reply (what
-an agent needs to receive around itself); the agent passes every fresh peer it knows to its
-controller and lets the controller choose.
+Every controller that reacts to other agents picks them with :func:`select_neighbours` (or its array
+form :func:`near_arrays`) and its own ``neighbour_radius`` parameter, whose default is
+:data:`~swarm.control.params.DEFAULT_NEIGHBOUR_RADIUS`. The world advertises the same value in its
+spawn reply (what an agent needs to receive around itself); the agent passes every fresh peer it
+knows to its controller and lets the controller choose.
 """
 
 from __future__ import annotations
@@ -15,12 +15,7 @@ from numpy.typing import NDArray
 
 from swarm.control.state import AgentState, FloatArray, Neighbours
 
-__all__ = ["DEFAULT_NEIGHBOUR_RADIUS", "near_arrays", "select_neighbours"]
-
-DEFAULT_NEIGHBOUR_RADIUS = 4.0
-"""[m, centre to centre] peers farther than this do not act on an agent (``dipole-flow``: the
-head-on dipole force at 4 m is 0.6 % of the flow term, the gap repulsion and the safety filter
-act within about 1 m)."""
+__all__ = ["near_arrays", "select_neighbours"]
 
 
 def near_arrays(

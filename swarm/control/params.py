@@ -10,10 +10,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from swarm.control.neighbours import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.errors import InputError
 
-__all__ = ["DipoleFlowParams", "DipoleParams", "FlowParams", "non_negative", "positive"]
+__all__ = [
+    "DEFAULT_NEIGHBOUR_RADIUS",
+    "DipoleFlowParams",
+    "DipoleParams",
+    "FlowParams",
+    "OrcaParams",
+    "non_negative",
+    "positive",
+]
+
+DEFAULT_NEIGHBOUR_RADIUS = 4.0
+"""[m, centre to centre] the default ``neighbour_radius``: peers farther than this do not act on
+an agent (``dipole-flow``: the head-on dipole force at 4 m is 0.6 % of the flow term, the gap
+repulsion and the safety filter act within about 1 m). Here, not in
+:mod:`swarm.control.neighbours`, so that reading it loads no numba."""
 
 
 def positive(obj: object, *names: str) -> None:
@@ -121,12 +134,12 @@ class DipoleFlowParams(DipoleParams):
         extrapolate_peers: peers' positions are moved forward by ``velocity * age``.
         no_attraction: the radial part of each pair force that pulls toward the peer is
             dropped (followers in line and antiparallel neighbours no longer attract).
-        see_stationary: add :func:`~swarm.control.fields.gap_repulsion`, a short-range repulsion on
-            the surface gap that sees parked and dead robots.
+        see_stationary: add :func:`~swarm.control.dipole_field.gap_repulsion`, a short-range
+            repulsion on the surface gap that sees parked and dead robots.
         gap_gain: its gain [m^3].
         gap_influence: its range [m of surface gap].
-        pass_on_right: add :func:`~swarm.control.fields.pass_right`, turning the repulsion of peers
-            ahead toward the agent's right (breaks the symmetric head-on deadlock).
+        pass_on_right: add :func:`~swarm.control.dipole_field.pass_right`, turning the repulsion
+            of peers ahead toward the agent's right (breaks the symmetric head-on deadlock).
         pass_gain: its gain [-] (1 = turned by up to 45 degrees).
         speed_from_field: speed ``v_max * min(1, |F|)`` instead of ``v_max`` (eq. (3) before
             normalisation): an agent whose flow is cancelled by repulsion slows down instead of
@@ -193,3 +206,48 @@ class DipoleFlowParams(DipoleParams):
             "recovery_time",
         )
         non_negative(self, "gap_gain", "pass_gain", "safety_margin", "obstacle_margin")
+
+
+@dataclass(frozen=True)
+class OrcaParams(FlowParams):
+    """Parameters of ``"orca"`` (the flow-field keys ``k1``, ``k2`` and ``obstacle_*`` are
+    accepted for a common interface and unused; ``goal_tolerance`` and ``slow_radius`` are
+    used).
+
+    Attributes:
+        neighbor_dist: RVO2 ``neighborDist`` [m]: other agents farther are ignored.
+        max_neighbors: RVO2 ``maxNeighbors``.
+        time_horizon: RVO2 ``timeHorizon`` [s] for other agents.
+        time_horizon_obst: RVO2 ``timeHorizonObst`` [s] for obstacles.
+        radius_margin: added to every radius [m] (a safety margin).
+        nudge: largest random perturbation of the preferred velocity [m/s] (0 = none).
+        seed: seeds the nudge (with a hash of the agent's id).
+        lookahead: carrot distance along the path [m].
+        goal_accel: deceleration [m/s^2] of the goal braking.
+        time_step: RVO2 ``timeStep`` [s] (the control period).
+    """
+
+    neighbor_dist: float = 5.0
+    max_neighbors: float = 10
+    time_horizon: float = 4.0
+    time_horizon_obst: float = 1.0
+    radius_margin: float = 0.05
+    nudge: float = 0.2
+    seed: float = 0
+    lookahead: float = 1.5
+    goal_accel: float = 1.5
+    time_step: float = 0.05
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive(
+            self,
+            "neighbor_dist",
+            "max_neighbors",
+            "time_horizon",
+            "time_horizon_obst",
+            "lookahead",
+            "goal_accel",
+            "time_step",
+        )
+        non_negative(self, "radius_margin", "nudge", "seed")

@@ -22,7 +22,7 @@ from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any, Protocol
 
-from swarm.control.params import FlowParams
+from swarm.control.params import DipoleFlowParams, DipoleParams, FlowParams, OrcaParams
 from swarm.control.state import Controller, PathLike
 from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
@@ -55,6 +55,14 @@ _ENTRY_POINTS: dict[str, str] = {
     "dipole-flow": "swarm.control.controllers.dipole_flow:DipoleFlowController",
     "orca": "swarm.control.controllers.orca:OrcaController",
 }
+_PARAMS: dict[str, type[FlowParams]] = {
+    "flow": FlowParams,
+    "dipole-flow-paper": DipoleParams,
+    "dipole-flow": DipoleFlowParams,
+    "orca": OrcaParams,
+}
+"""Each controller's parameter type, so that parameters are checked without importing the
+controller (its numba kernels or pyrvo)."""
 _LOADED: dict[str, ControllerClass] = {}
 
 
@@ -64,9 +72,11 @@ def register_controller(name: str, entry: str | ControllerClass) -> None:
     if isinstance(entry, str):
         _ENTRY_POINTS[name] = entry
         _LOADED.pop(name, None)
+        _PARAMS.pop(name, None)
     else:
         _LOADED[name] = entry
         _ENTRY_POINTS.pop(name, None)
+        _PARAMS[name] = entry.params_type
 
 
 def available_controllers() -> tuple[str, ...]:
@@ -107,8 +117,7 @@ def params_from_mapping(
     out-of-range values raise :class:`~swarm.core.errors.InputError` naming the field (and the
     closest known key); ``source`` is the file to name in the message.
     """
-    cls = controller_class(name)
-    params_type: type[FlowParams] = cls.params_type
+    params_type = _PARAMS.get(name) or controller_class(name).params_type
     known = {f.name: f for f in fields(params_type)}
     values: dict[str, Any] = {}
     for key, value in (mapping or {}).items():

@@ -128,8 +128,8 @@ class Controller(Protocol):
 
     @property
     def neighbour_radius(self) -> float:
-        """Peers farther than this [m, centre to centre] do not affect the command; the runtime
-        needs to know only the peers within it (0 for a controller that ignores its peers)."""
+        """Peers farther than this [m, centre to centre] do not affect the command (0 for a
+        controller that ignores its peers): what an agent needs to receive around itself."""
         ...
 
     def command(self, me: AgentState, peers: Neighbours, t: float) -> FloatArray:

@@ -29,6 +29,7 @@ class InputError(ValueError):
         if fix:
             parts.append(f"({fix})")
         super().__init__(" ".join(parts))
+        self.message = message
         self.file = file
         self.field = field
         self.fix = fix

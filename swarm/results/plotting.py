@@ -1,8 +1,8 @@
 """Figures of runs: ``trajectories.png`` and the demo's side-by-side figure (the paper's Fig. 2).
 
-The only module that imports matplotlib. It draws on ``matplotlib.figure.Figure`` objects with the
-Agg canvas directly (no pyplot, no global backend), so it needs no display and is safe in any
-process.
+The figures' module (matplotlib; the fault bench draws its own curve). It draws on
+``matplotlib.figure.Figure`` objects with the Agg canvas directly (no pyplot, no global backend), so
+it needs no display and is safe in any process.
 
 What :func:`plot_run` draws, all to scale in metres (world frame, y up):
 

@@ -1,9 +1,9 @@
 """The record of a run, before it is written: what the world filled in while it ran.
 
-The world process fills a :class:`RunRecord` (it owns the physics and so the trajectories,
-contacts and separations); the launcher adds what only it knows (agent pids, the statuses of
-agents it killed on purpose). :mod:`swarm.results.report` turns it into ``report.json`` and
-:mod:`swarm.results.folder` writes the run folder.
+The world process fills a :class:`RunRecord` (it owns the physics and so the trajectories, contacts
+and separations); the agents' pids come with their spawn requests, the statuses of agents the
+launcher killed on purpose from the schedule. :mod:`swarm.results.report` turns it into
+``report.json`` and :mod:`swarm.results.folder` writes the run folder.
 
 Optional ``RunRecord.extra`` entries that the report and the plot use when present:
 

@@ -1,11 +1,11 @@
 """The in-process runner (``swarm run --transport inproc``).
 
 The same :class:`~world.process.WorldProcess` and :class:`~swarm.agent.process.AgentProcess` as the
-real processes, over :class:`~swarm.transport.base.InProcTransport` endpoints of one bus, stepped in
-a fixed order: world, then every agent in spawn order, until the world ends. The driver plays
-the launcher: it creates an agent when the world announces its ``spawn`` schedule event and
-closes its endpoint (its liveliness token disappears, as after SIGKILL) at ``fail``. In lockstep
-mode the outcome is identical to a Zenoh run of the same scenario and seed.
+real processes, over :class:`~swarm.transport.inproc.InProcTransport` endpoints of one bus, stepped
+in a fixed order: world, then every agent in spawn order, until the world ends. The driver plays the
+launcher: it creates an agent when the world announces its ``spawn`` schedule event and closes its
+endpoint (its liveliness token disappears, as after SIGKILL) at ``fail``. In lockstep mode the
+outcome is identical to a Zenoh run of the same scenario and seed.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def run_inproc(
     """Run ``scenario`` in this process; returns the world's record (agent pids are ``None``).
 
     The scenario's ``[network]`` impairment wraps each agent's endpoint in an
-    :class:`~swarm.transport.base.ImpairedTransport` (seeded by ``seed`` and the agent id)."""
+    :class:`~swarm.transport.impaired.ImpairedTransport` (seeded by ``seed`` and the agent id)."""
     bus = InProcBus()
     world = WorldProcess(
         WorldConfig.from_scenario(scenario, seed=seed, transport="inproc", name=name),

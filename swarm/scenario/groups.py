@@ -1,4 +1,5 @@
-"""The ``[[groups]]`` generators: ``circle``, ``line`` and ``swap`` (``docs/scenarios.md``)."""
+"""The ``[[groups]]`` generators: ``circle``, ``line`` and ``swap`` (``docs/contract.md``,
+"Scenario file")."""
 
 from __future__ import annotations
 

@@ -63,7 +63,7 @@ from swarm.scenario.spec import (
     WorldSpec,
 )
 
-__all__ = ["check_positions", "load_scenario", "parse_scenario"]
+__all__ = ["check_controller", "check_positions", "load_scenario", "parse_scenario"]
 
 
 def load_scenario(path: str | Path, *, check_map: bool = True) -> Scenario:
@@ -118,6 +118,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
     map_file, resolution, subdivide = _parse_map(r, data, source)
     world = _parse_world(r, data)
     controller = _parse_controller(r, data)
+    check_controller(controller, shown=r.shown)
     network = _parse_network(r, data)
 
     explicit = r.array_of_tables(data, "agents")
@@ -307,6 +308,21 @@ def _parse_controller(r: TableReader, data: Mapping[str, Any]) -> ControllerSpec
             )
         params[key] = float(value)
     return ControllerSpec(name=name, params=params)
+
+
+def check_controller(spec: ControllerSpec, *, shown: str | None = None) -> None:
+    """Refuse an unknown controller name or a parameter it does not have (or a bad value), here
+    rather than in every agent process: :class:`InputError` naming ``shown`` (the file) and
+    ``controller.<key>``."""
+    from swarm.control.registry import params_from_mapping
+
+    try:
+        params_from_mapping(spec.name, spec.params, source=shown)
+    except InputError as exc:
+        if exc.field == "controller":  # the name itself
+            raise InputError(str(exc.message), file=shown, field="controller.name",
+                             fix=exc.fix) from None  # fmt: skip
+        raise
 
 
 def _parse_network(r: TableReader, data: Mapping[str, Any]) -> NetworkSpec:

@@ -52,6 +52,12 @@ def apply_overrides(
         if not controller.strip():
             raise InputError("must not be empty", field="--controller", fix="name a controller")
         ctrl = ControllerSpec(name=controller, params={})
+        from swarm.scenario.loader import check_controller
+
+        try:
+            check_controller(ctrl)
+        except InputError as exc:
+            raise InputError(exc.message, field="--controller", fix=exc.fix) from None
     world = scenario.world
     if mode is not None:
         if mode not in CLOCK_MODES:

@@ -1,6 +1,6 @@
 """The scenario's types: what the launcher, the world and the agents agree on.
 
-:func:`swarm.scenario.loader.load_scenario` fills them from a TOML file (``docs/scenarios.md``);
+:func:`swarm.scenario.loader.load_scenario` fills them from a TOML file (``docs/contract.md``);
 :func:`make_scenario` builds one in Python around a grid that is already in memory.
 """
 

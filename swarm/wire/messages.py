@@ -24,7 +24,7 @@ import msgpack
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.control.neighbours import DEFAULT_NEIGHBOUR_RADIUS
+from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.wire.keys import NAME_PATTERN as _NAME
 
 if TYPE_CHECKING:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -34,60 +33,15 @@ import pyrvo
 from numpy.typing import NDArray
 
 from swarm.control.neighbours import select_neighbours
-from swarm.control.params import FlowParams, non_negative, positive
+from swarm.control.params import FlowParams, OrcaParams
 from swarm.control.state import AgentState, Neighbours, PathLike
 from swarm.control.static_field import FlowField
 from swarm.core.grid import OccupancyGrid
 from swarm.core.obstacles import border, rectangles
 
-__all__ = ["OrcaController", "OrcaParams", "obstacle_polygons"]
+__all__ = ["OrcaController", "obstacle_polygons"]
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class OrcaParams(FlowParams):
-    """Parameters of ``"orca"`` (the flow-field keys ``k1``, ``k2`` and ``obstacle_*`` are
-    accepted for a common interface and unused; ``goal_tolerance`` and ``slow_radius`` are
-    used).
-
-    Attributes:
-        neighbor_dist: RVO2 ``neighborDist`` [m]: other agents farther are ignored.
-        max_neighbors: RVO2 ``maxNeighbors``.
-        time_horizon: RVO2 ``timeHorizon`` [s] for other agents.
-        time_horizon_obst: RVO2 ``timeHorizonObst`` [s] for obstacles.
-        radius_margin: added to every radius [m] (a safety margin).
-        nudge: largest random perturbation of the preferred velocity [m/s] (0 = none).
-        seed: seeds the nudge (with a hash of the agent's id).
-        lookahead: carrot distance along the path [m].
-        goal_accel: deceleration [m/s^2] of the goal braking.
-        time_step: RVO2 ``timeStep`` [s] (the control period).
-    """
-
-    neighbor_dist: float = 5.0
-    max_neighbors: float = 10
-    time_horizon: float = 4.0
-    time_horizon_obst: float = 1.0
-    radius_margin: float = 0.05
-    nudge: float = 0.2
-    seed: float = 0
-    lookahead: float = 1.5
-    goal_accel: float = 1.5
-    time_step: float = 0.05
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        positive(
-            self,
-            "neighbor_dist",
-            "max_neighbors",
-            "time_horizon",
-            "time_horizon_obst",
-            "lookahead",
-            "goal_accel",
-            "time_step",
-        )
-        non_negative(self, "radius_margin", "nudge", "seed")
 
 
 def obstacle_polygons(grid: OccupancyGrid) -> list[FloatArray]:
