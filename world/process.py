@@ -120,6 +120,7 @@ class _Agent:
     last_wall: float = math.nan  # wall time of the last command
     token_seen: bool = False
     arrival_time: float | None = None
+    end_time: float | None = None  # when its status became final [s, simulated]
     reason: str | None = None
     planned: NDArray[np.float64] | None = None
     planned_length: float | None = None
@@ -391,6 +392,7 @@ class WorldProcess:
         req = m.SpawnRequest(agent_id, spec.start, spec.goal, spec.radius, spec.max_speed, "")
         a = _Agent(agent_id, req, self.tick, self.time, status="lost")
         a.reason = "its process never asked for a body"
+        a.end_time = self.time
         self.agents[agent_id] = a
         self._event("lost", agent_id, a.reason)
 
@@ -518,6 +520,7 @@ class WorldProcess:
     ) -> None:
         a.status = status
         a.reason = reason
+        a.end_time = self.time
         if a.id in self.world and not self.world.is_parked(a.id):
             self.world.park(a.id)
         self._event(event, a.id, reason or "")
@@ -532,6 +535,7 @@ class WorldProcess:
         for a in self._running():  # still driving when the run ended, for whatever reason
             a.status = "timeout"
             a.reason = reason
+            a.end_time = self.time
         for _req, q in self._pending:
             q.reply(m.encode(m.SpawnReply(_req.id, False, "the run has ended")))
         self._pending = []

@@ -16,12 +16,13 @@ if TYPE_CHECKING:
 __all__ = ["build_record"]
 
 
-def build_record(p: WorldProcess) -> RunRecord:
-    """The record of ``p``'s run so far."""
+def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
+    """The record of ``p``'s run so far; without ``trajectories`` (a checkpoint: cheap at any
+    length of run) its trajectory rows and driven lengths are left empty."""
     cfg = p.config
     end = p._ended_wall if p._ended_wall is not None else time.monotonic()
     ids = sorted(p._index, key=p._index.__getitem__)
-    rows = np.array(p._rows) if p._rows else np.zeros((0, 6))
+    rows = np.array(p._rows) if p._rows and trajectories else np.zeros((0, 6))
     outcomes = []
     for a in p.agents.values():
         o = AgentOutcome(
@@ -29,6 +30,7 @@ def build_record(p: WorldProcess) -> RunRecord:
             pid=a.request.pid,
             status=a.status,
             spawn_time=a.spawn_time,
+            end_time=a.end_time,
             planned_length=a.planned_length,
             collisions=p.world.agent_collisions(a.id) if a.id in p.world else 0,
             reason=a.reason,

@@ -1,7 +1,11 @@
 """The run folder (``docs/contract.md`` "The run folder"): writing it, and reading it back.
 
 ``DIR/report.json`` (:func:`swarm.results.report.report_dict`), ``DIR/trajectories.csv``
-(``t,id,x,y,vx,vy``), ``DIR/trajectories.png`` (:mod:`swarm.results.plotting`).
+(``t,id,x,y,vx,vy``), ``DIR/trajectories.png`` (:mod:`swarm.results.plotting`),
+``DIR/replay.html`` (:mod:`swarm.results.replay`), ``DIR/run.mcap`` (:mod:`swarm.results.scene`;
+streamed by a world process, :mod:`swarm.results.stream`), and with ``video``
+``DIR/trajectories.gif`` (+ ``.mp4`` when imageio-ffmpeg is installed,
+:mod:`swarm.results.animation`).
 """
 
 from __future__ import annotations
@@ -20,8 +24,11 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CSV_HEADER",
+    "REPLAY_HTML",
+    "RUN_MCAP",
     "TRAJECTORIES_CSV",
     "TRAJECTORIES_PNG",
+    "csv_row",
     "dump_json",
     "load_record",
     "write_run_folder",
@@ -31,6 +38,13 @@ __all__ = [
 TRAJECTORIES_CSV = "trajectories.csv"
 TRAJECTORIES_PNG = "trajectories.png"
 CSV_HEADER = "t,id,x,y,vx,vy"
+RUN_MCAP = "run.mcap"
+REPLAY_HTML = "replay.html"
+
+
+def csv_row(t: float, agent_id: str, x: float, y: float, vx: float, vy: float) -> str:
+    """One line of ``trajectories.csv`` (no newline): [s, -, m, m, m/s, m/s]."""
+    return f"{t:.6g},{agent_id},{x:.6f},{y:.6f},{vx:.6f},{vy:.6f}"
 
 
 def write_trajectories_csv(path: Path, record: RunRecord) -> Path:
@@ -43,30 +57,52 @@ def write_trajectories_csv(path: Path, record: RunRecord) -> Path:
     for row in traj[order]:
         k = int(row[1])
         agent_id = ids[k] if 0 <= k < len(ids) else str(k)
-        lines.append(f"{row[0]:.6g},{agent_id},{row[2]:.6f},{row[3]:.6f},{row[4]:.6f},{row[5]:.6f}")
+        lines.append(csv_row(row[0], agent_id, row[2], row[3], row[4], row[5]))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
 def write_run_folder(
-    out: Path, record: RunRecord, grid: OccupancyGrid | None, *, plot: bool = True
+    out: Path,
+    record: RunRecord,
+    grid: OccupancyGrid | None,
+    *,
+    plot: bool = True,
+    replay: bool = True,
+    video: bool = False,
+    csv: bool = True,
+    mcap: bool = True,
 ) -> Path:
-    """Write the run folder: ``report.json``, ``trajectories.csv`` and (when ``plot``)
-    ``trajectories.png`` of the map ``grid`` (``None``: trajectories without a map).
+    """Write the run folder of ``record`` on the map ``grid`` (``None``: without a map):
+    ``report.json``; ``trajectories.csv`` and ``run.mcap`` unless ``csv`` / ``mcap`` is false
+    (a streamed run wrote them already); ``trajectories.png`` when ``plot``; ``replay.html``
+    when ``replay``; the animation when ``video``.
 
     Creates ``out`` if needed and returns it.
     """
+    from swarm.results.stream import write_json
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    report = report_dict(record)
-    (out / REPORT_FILE).write_text(
-        json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8"
-    )
-    write_trajectories_csv(out / TRAJECTORIES_CSV, record)
+    write_json(out / REPORT_FILE, report_dict(record))
+    if csv:
+        write_trajectories_csv(out / TRAJECTORIES_CSV, record)
+    if mcap:
+        from swarm.results.stream import write_mcap
+
+        write_mcap(out / RUN_MCAP, record, grid)
     if plot:
         from swarm.results.plotting import save_run_plot
 
         save_run_plot(out / TRAJECTORIES_PNG, grid, record)
+    if replay:
+        from swarm.results.replay import write_replay
+
+        write_replay(out / REPLAY_HTML, record, grid)
+    if video:
+        from swarm.results.animation import write_animation
+
+        write_animation(out, record, grid)
     return out
 
 
@@ -76,7 +112,7 @@ def load_record(out: Path) -> RunRecord:
     agents = [
         AgentOutcome(
             id=a["id"], pid=a.get("pid"), status=a["status"], time_to_goal=a.get("time_to_goal"),
-            spawn_time=a.get("spawn_time"), path_length=a.get("path_length") or 0.0,
+            spawn_time=a.get("spawn_time"), end_time=a.get("end_time"), path_length=a.get("path_length") or 0.0,
             planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
             reason=a.get("reason"),
         )
@@ -104,7 +140,8 @@ def load_record(out: Path) -> RunRecord:
         collisions_agent_obstacle=col.get("agent_obstacle", 0),
         min_separation=rep["min_separation"] if rep["min_separation"] is not None else np.inf,
         trajectories=np.array(rows) if rows else np.zeros((0, 6)), agent_ids=ids,
-        planned_paths=paths, extra=extra,
+        planned_paths=paths, extra=extra, complete=bool(rep.get("complete", True)),
+        incomplete_reason=str(rep.get("incomplete_reason") or ""),
     )  # fmt: skip
 
 

@@ -36,6 +36,7 @@ class AgentOutcome:
     status: AgentStatus = "running"
     time_to_goal: float | None = None  # simulated time from its spawn to its arrival
     spawn_time: float | None = None
+    end_time: float | None = None  # simulated time at which its status became final
     path_length: float = 0.0  # driven
     planned_length: float | None = None  # Theta* length reported by the agent
     collisions: int = 0
@@ -51,7 +52,9 @@ class RunRecord:
     """Everything a finished run produced, before it is written to disk.
 
     ``trajectories`` rows are ``(t, agent_index, x, y, vx, vy)`` with ``agent_index`` into
-    ``agent_ids``; one row per agent per state broadcast.
+    ``agent_ids``; one row per agent per state broadcast. ``complete`` is ``False`` for the
+    record of a run still going (a checkpoint) or cut short by the world's death, with the
+    ``incomplete_reason``.
     """
 
     scenario: str
@@ -69,6 +72,8 @@ class RunRecord:
     agent_ids: list[str] = field(default_factory=list)
     planned_paths: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     extra: dict[str, object] = field(default_factory=dict)
+    complete: bool = True
+    incomplete_reason: str = ""
 
 
 def driven_lengths(record: RunRecord) -> dict[str, float]:

@@ -64,7 +64,9 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
     Extras: ``mode``; ``mean_time_to_goal`` [s] over arrived agents; ``path_ratio``, the mean of
     driven / planned length over arrived agents with a planned length; per agent ``spawn_time``,
     ``path_ratio`` and ``reason``; ``reasons`` ``{id: reason}`` of agents that did not arrive;
-    ``statuses`` (count per status); ``extra`` (the record's JSON-serialisable extras).
+    ``statuses`` (count per status); ``extra`` (the record's JSON-serialisable extras);
+    ``complete`` (``False`` for a checkpoint of a run still going or cut short, with
+    ``incomplete_reason``); per agent ``end_time`` [s], when its status became final.
     Non-finite numbers are written as ``null``: ``min_separation`` is ``null`` when fewer than two
     agents were ever in the world, ``makespan`` when no agent arrived.
     """
@@ -96,6 +98,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
                 "collisions": int(a.collisions),
                 "status": a.status,
                 "spawn_time": _finite(a.spawn_time),
+                "end_time": _finite(a.end_time),
                 "path_ratio": ratio,
                 "reason": a.reason,
             }
@@ -129,6 +132,8 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
         "statuses": statuses,
         "reasons": {a.id: a.reason for a in record.agents if not a.arrived and a.reason},
         "extra": extra,
+        "complete": bool(record.complete),
+        **({"incomplete_reason": record.incomplete_reason} if not record.complete else {}),
     }
 
 
