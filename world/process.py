@@ -33,6 +33,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,9 @@ from swarm.wire import keys
 from swarm.wire import messages as m
 from world.physics import World
 from world.record import build_record
+
+if TYPE_CHECKING:
+    from swarm.results.stream import RunStream
 
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
 
@@ -177,6 +181,7 @@ class WorldProcess:
         self._started_wall = time.monotonic()
         self._ended_wall: float | None = None
         self._map_bytes = m.encode(m.MapData.from_grid(config.grid))
+        self.stream: RunStream | None = None  # the run folder written as the run goes
 
     # ------------------------------------------------------------------ properties
     @property
@@ -269,6 +274,9 @@ class WorldProcess:
             if isinstance(msg, m.Plan) and msg.id in self.agents:
                 self.agents[msg.id].planned = np.array(msg.waypoints)
                 self.agents[msg.id].planned_length = msg.length
+                if self.stream is not None:
+                    goal = self.agents[msg.id].request.goal
+                    self.stream.plan(self.time, msg.id, msg.waypoints, goal)
 
     def _read_liveliness(self) -> None:
         prefix = keys.alive_key(self.config.name, "")
@@ -483,6 +491,11 @@ class WorldProcess:
             idx = self._index.setdefault(agent_id, len(self._index))
             p, v = st.positions[k], st.velocities[k]
             self._rows.append(np.array([st.time, idx, p[0], p[1], v[0], v[1]]))
+        if self.stream is not None:  # swarm/results/stream.py: flushed as it goes
+            status = [self.agents[i].status if i in self.agents else "running" for i in st.ids]
+            self.stream.state(msg, status, self.world.contact_points)
+            if self.stream.due(now):
+                self.stream.checkpoint(build_record(self, trajectories=False))
 
     def _beat(self, now: float) -> None:
         """Repeat the last state while waiting, so late joiners and lost samples recover."""
@@ -528,6 +541,8 @@ class WorldProcess:
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
         self.transport.publish(keys.events_key(self.config.name), m.encode(ev))
+        if self.stream is not None:
+            self.stream.event(ev)
 
     def _end(self, reason: str) -> None:
         if self.finished:

@@ -32,7 +32,17 @@ def register(subparsers: Any) -> None:
     src.add_argument("--map", metavar="MAP", help="map file (.png/.pgm, ROS .yaml, MovingAI .map)")
     p.add_argument("--resolution", type=float, default=None, help="map resolution [m/cell]")
     add_name_argument(p)
-    p.add_argument("--out", metavar="DIR", help="write the run folder here at the end")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write the run folder here: trajectories.csv, run.mcap and a report.json "
+        "checkpoint as the run goes (a killed world loses at most a second), the rest at the end",
+    )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="with --out: also write trajectories.gif (and .mp4 with imageio-ffmpeg)",
+    )
     p.add_argument(
         "--clock",
         choices=["lockstep", "realtime"],
@@ -107,15 +117,23 @@ def main(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     process = WorldProcess(config, open_transport(zenoh_options(args), "world"))
+    stream = None
     try:
+        if args.out:
+            from swarm.results.stream import RunStream
+
+            meta = {"scenario": config.scenario, "world": config.name, "seed": config.seed,
+                    "controller": config.controller, "mode": config.mode}  # fmt: skip
+            stream = process.stream = RunStream(Path(args.out), config.grid, meta=meta)
         record = serve(process, lambda: stop["flag"])
     finally:
         process.close()
-    if args.out:
-        from swarm.results.folder import write_run_folder
+        if stream is not None:
+            stream.close()
+    if stream is not None:
         from swarm.results.report import annotate_from_scenario
 
         if scenario is not None:
             annotate_from_scenario(record, scenario)
-        write_run_folder(Path(args.out), record, config.grid)
+        stream.finish(record, config.grid, video=args.video)
     return EXIT_OK

@@ -70,6 +70,7 @@ class FoxgloveScene:
         from foxglove import messages as fm
 
         self._fm = fm
+        self.context = context  # channels close when their context is collected: keep it
         self._map = ch.GridChannel(TOPICS["map"], context=context)
         self._bodies = ch.SceneUpdateChannel(TOPICS["bodies"], context=context)
         self._paths = ch.SceneUpdateChannel(TOPICS["paths"], context=context)

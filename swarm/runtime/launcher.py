@@ -199,6 +199,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                 )
             transport.wait(0.1)
         started: set[str] = set()
+        started_wall = time.monotonic()
         limit = scenario.world.time_limit
         with _Progress(options.progress, limit, scenario.name) as bar:
             while wproc.poll() is None:
@@ -228,7 +229,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         pass
                 transport.wait(0.2)
         if wproc.returncode != 0:
-            raise RuntimeError(_world_failed(wproc.returncode, logs / "world.log"))
+            raise RuntimeError(_world_died(wproc.returncode, out, scenario, logs, started_wall))
         del children.procs["world"]
         children.wait_all(5.0)  # agents see the world's token go and exit by themselves
         return load_report(out)
@@ -239,11 +240,38 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         signal.signal(signal.SIGTERM, old)
 
 
-def _world_failed(code: int | None, log: Path) -> str:
+def _world_died(
+    code: int | None, out: Path, scenario: Scenario, logs: Path, started_wall: float
+) -> str:
+    """Complete the folder of a world that died mid-run; the error message."""
+    from swarm.results.recover import complete_run_folder
+
+    if code is not None and code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        reason = f"the world process was killed by {name}"
+    else:
+        reason = f"the world process exited with status {code}"
+    try:
+        complete_run_folder(out, scenario.load_grid(), reason=reason, scenario=scenario,
+                            wall_time=time.monotonic() - started_wall)  # fmt: skip
+        kept = f"{out / 'report.json'} is marked incomplete, with what was saved until then"
+    except Exception as exc:  # the folder cannot be completed: say so, keep the first error
+        kept = f"the run folder could not be completed: {exc}"
+    return f"{reason} mid-run; {kept}. {_log_tail(logs / 'world.log')}"
+
+
+def _log_tail(log: Path) -> str:
     tail = ""
     with contextlib.suppress(OSError):
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-15:])
-    return f"the world process exited with status {code}:\n{tail}"
+    return f"The end of {log}:\n{tail}"
+
+
+def _world_failed(code: int | None, log: Path) -> str:
+    return f"the world process exited with status {code}. {_log_tail(log)}"
 
 
 class _Progress:
