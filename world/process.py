@@ -54,6 +54,7 @@ if TYPE_CHECKING:
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
 
 _EPS = 1e-9
+_RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
 
 
 @dataclass(frozen=True)
@@ -182,6 +183,8 @@ class WorldProcess:
         self._ended_wall: float | None = None
         self._map_bytes = m.encode(m.MapData.from_grid(config.grid))
         self.stream: RunStream | None = None  # the run folder written as the run goes
+        self._relayed: dict[str, bytes] = {}  # plans relayed to observers (swarm view)
+        self._relayed_at = clock()
 
     # ------------------------------------------------------------------ properties
     @property
@@ -200,6 +203,7 @@ class WorldProcess:
         now = self.clock()
         self._read_commands(now)
         self._read_plans()
+        self._relay_plans(now)
         self._read_liveliness()
         self._read_control()
         self._serve_maps()
@@ -274,9 +278,20 @@ class WorldProcess:
             if isinstance(msg, m.Plan) and msg.id in self.agents:
                 self.agents[msg.id].planned = np.array(msg.waypoints)
                 self.agents[msg.id].planned_length = msg.length
+                self._relayed[msg.id] = item.payload
+                self.transport.publish(
+                    keys.relayed_plan_key(self.config.name, msg.id), item.payload
+                )
                 if self.stream is not None:
                     goal = self.agents[msg.id].request.goal
                     self.stream.plan(self.time, msg.id, msg.waypoints, goal)
+
+    def _relay_plans(self, now: float) -> None:
+        """Repeat every accepted plan for observers that joined later (every few seconds)."""
+        if self._relayed and now - self._relayed_at >= _RELAY_EVERY:
+            self._relayed_at = now
+            for agent_id, payload in self._relayed.items():
+                self.transport.publish(keys.relayed_plan_key(self.config.name, agent_id), payload)
 
     def _read_liveliness(self) -> None:
         prefix = keys.alive_key(self.config.name, "")

@@ -3,11 +3,16 @@
 ========================================  =====================================================
 ``swarm/<w>/state``                       world -> all: :class:`~swarm.wire.messages.State` of
                                           every body, each tick
-``swarm/<w>/state/<tile>``                reserved: per-region tiles (``State.tile`` names it)
+``swarm/<w>/state/<tile>``                reserved: per-region tiles (``State.tile`` names it);
+                                          observers subscribe ``swarm/<w>/state/**``
+                                          (:func:`state_wildcard`), which matches both
 ``swarm/<w>/cmd/<id>``                    agent -> world: :class:`~swarm.wire.messages.Command`
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
 ``swarm/<w>/map``                         queryable: anything -> ``MapData``
 ``swarm/<w>/plan/<id>``                   agent -> world: ``Plan`` (for report and plot)
+``swarm/<w>/paths/<id>``                  world -> observers: the ``Plan`` it accepted, relayed
+                                          (agents' samples reach only the world in a peer
+                                          topology) and repeated every few seconds
 ``swarm/<w>/events``                      world -> all: ``Event``
 ``swarm/<w>/control``                     anyone -> world: ``Control`` (end the run)
 ``swarm/<w>/stats``                       queryable: anything -> ``Stats`` (drop counters)
@@ -36,8 +41,11 @@ __all__ = [
     "map_key",
     "plan_key",
     "plan_wildcard",
+    "relayed_plan_key",
+    "relayed_plan_wildcard",
     "spawn_key",
     "state_key",
+    "state_wildcard",
     "stats_key",
     "world_alive_key",
 ]
@@ -62,6 +70,12 @@ def check_name(kind: str, name: str) -> str:
 def state_key(world: str) -> str:
     """Full-state broadcasts of world ``world``."""
     return f"swarm/{world}/state"
+
+
+def state_wildcard(world: str) -> str:
+    """Every state message of world ``world``: the full state and any per-region tile (``**``
+    also matches zero chunks). Observers subscribe to this and merge by tick."""
+    return f"swarm/{world}/state/**"
 
 
 def cmd_key(world: str, agent_id: str) -> str:
@@ -92,6 +106,16 @@ def plan_key(world: str, agent_id: str) -> str:
 def plan_wildcard(world: str) -> str:
     """Every agent's planned path."""
     return f"swarm/{world}/plan/*"
+
+
+def relayed_plan_key(world: str, agent_id: str) -> str:
+    """One agent's planned path as the world relays it to observers."""
+    return f"swarm/{world}/paths/{agent_id}"
+
+
+def relayed_plan_wildcard(world: str) -> str:
+    """Every relayed planned path (``swarm view`` subscribes to this)."""
+    return f"swarm/{world}/paths/*"
 
 
 def events_key(world: str) -> str:
