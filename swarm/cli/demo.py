@@ -30,6 +30,7 @@ def register(subparsers: Any) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run both experiments and write the figure."""
+    import shutil
     import sys
 
     from rich.console import Console
@@ -46,12 +47,21 @@ def main(args: argparse.Namespace) -> int:
     records = []
     for name in CONTROLLERS:
         try:
-            result = run_scenario(apply_overrides(scenario, controller=name), out=out / name)
+            result = run_scenario(
+                apply_overrides(scenario, controller=name), out=out / name, video=True
+            )
         except RuntimeError as exc:
             print(f"swarm demo: {exc}", file=sys.stderr)
             return EXIT_INTERNAL
         console.print(summary_table(result.report))
         console.print(f"run folder: {result.folder}")
+        if result.folder is not None:  # the animations beside the figure too
+            for src, dst in (("replay.html", f"replay-{name}.html"),
+                             ("trajectories.gif", f"{name}.gif"),
+                             ("trajectories.mp4", f"{name}.mp4")):  # fmt: skip
+                if (result.folder / src).is_file():
+                    shutil.copyfile(result.folder / src, out / dst)
+                    console.print(f"{src}: {out / dst}")
         records.append(result.record)
     grid = scenario.load_grid()
     fig = save_side_by_side(

@@ -63,6 +63,12 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="agents do not compensate the age of their data (for the fault benchmark)",
     )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also write trajectories.gif (and trajectories.mp4 when imageio-ffmpeg is "
+        "installed: the video extra)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
@@ -84,7 +90,7 @@ def main(args: argparse.Namespace) -> int:
         result = run_scenario(
             scenario, out=Path(args.out) if args.out else None, seed=args.seed,
             transport=args.transport, progress=not args.no_progress,
-            compensation=not args.no_compensation,
+            compensation=not args.no_compensation, video=args.video,
         )  # fmt: skip
     except RuntimeError as exc:
         import sys
@@ -94,4 +100,6 @@ def main(args: argparse.Namespace) -> int:
     console = Console()
     console.print(summary_table(result.report))
     console.print(f"run folder: {result.folder}")
+    if result.folder is not None:
+        console.print(f"replay: {result.folder / 'replay.html'} (open it in a browser)")
     return EXIT_OK

@@ -112,7 +112,8 @@ def load_record(out: Path) -> RunRecord:
     agents = [
         AgentOutcome(
             id=a["id"], pid=a.get("pid"), status=a["status"], time_to_goal=a.get("time_to_goal"),
-            spawn_time=a.get("spawn_time"), end_time=a.get("end_time"), path_length=a.get("path_length") or 0.0,
+            spawn_time=a.get("spawn_time"), end_time=a.get("end_time"),
+            path_length=a.get("path_length") or 0.0,
             planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
             reason=a.get("reason"),
         )

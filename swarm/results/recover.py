@@ -79,7 +79,7 @@ def recover_mcap(path: Path) -> int:
                 continue
             w.add_message(cid, msg.log_time, msg.data, msg.publish_time, msg.sequence)
             kept += 1
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     os.replace(tmp, path)
     return kept
 

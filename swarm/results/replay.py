@@ -74,7 +74,7 @@ def replay_data(
     times = np.unique(traj[:, 0]) if len(traj) else np.zeros(0)
     period = float(np.median(np.diff(times))) if len(times) > 1 else min_dt
     dt = max(min_dt, period, span * n / max(1, max_samples))
-    frames = int(math.floor(span / dt + 1e-9)) + 1 if len(traj) else 1
+    frames = math.floor(span / dt + 1e-9) + 1 if len(traj) else 1
     frame_t = t_first + dt * np.arange(frames)
     extra = record.extra
     radii_raw = extra.get("radii")
@@ -96,7 +96,7 @@ def replay_data(
             "y": [],
         }
         if len(rows):
-            first = int(math.ceil((rows[0, 0] - t_first) / dt - 1e-9))
+            first = math.ceil((rows[0, 0] - t_first) / dt - 1e-9)
             ft = frame_t[first:]
             ft = ft[ft <= rows[-1, 0] + 1e-9]
             k = np.clip(np.searchsorted(rows[:, 0], ft + 1e-9, side="right") - 1, 0, len(rows) - 1)

@@ -232,10 +232,10 @@ def write_mcap(path: Path, record: RunRecord, grid: OccupancyGrid | None) -> Pat
             if o.end_time is not None:
                 events.append((o.end_time, o.status, o.id, o.reason or ""))
         for agent_id, wp in record.planned_paths.items():
-            o = outcomes.get(agent_id)
+            po = outcomes.get(agent_id)
             goal = goals.get(agent_id)
             g = (float(goal[0]), float(goal[1])) if goal is not None else None
-            t_plan = o.spawn_time if o is not None and o.spawn_time is not None else 0.0
+            t_plan = po.spawn_time if po is not None and po.spawn_time is not None else 0.0
             scene.path(t_plan, agent_id, np.asarray(wp), g)
         contacts_raw = extra.get("contacts")
         contacts = list(contacts_raw) if isinstance(contacts_raw, list) else []
@@ -261,10 +261,10 @@ def write_mcap(path: Path, record: RunRecord, grid: OccupancyGrid | None) -> Pat
                 bids = [ids[int(k)] for k in block[:, 1]]
                 statuses = []
                 for agent_id in bids:
-                    o = outcomes.get(agent_id)
+                    bo = outcomes.get(agent_id)
                     statuses.append(
-                        "running" if o is None
-                        else _status_at(o.status, o.end_time, t)
+                        "running" if bo is None
+                        else _status_at(bo.status, bo.end_time, t)
                     )  # fmt: skip
                 rad = np.array([float(radii.get(a, 0.3)) for a in bids])
                 scene.bodies(t, bids, block[:, 2:4], rad, statuses)

@@ -51,6 +51,7 @@ class LaunchOptions:
     progress: bool = True
     world_start_timeout: float = 60.0
     compensation: bool = True
+    video: bool = False
 
 
 class Children:
@@ -176,6 +177,8 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         ]  # fmt: skip
         if options.controller:
             argv += ["--controller", options.controller]
+        if options.video:
+            argv.append("--video")
         wproc = children.start("world", argv, logs / "world.log")
         # compile the planner and controller kernels once, here, while the world starts,
         # instead of in every agent process at once on a cold cache
@@ -229,7 +232,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         pass
                 transport.wait(0.2)
         if wproc.returncode != 0:
-            raise RuntimeError(_world_died(wproc.returncode, out, scenario, logs, started_wall))
+            raise RuntimeError(_world_died(wproc.returncode, out, scenario, options, started_wall))
         del children.procs["world"]
         children.wait_all(5.0)  # agents see the world's token go and exit by themselves
         return load_report(out)
@@ -241,7 +244,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
 
 
 def _world_died(
-    code: int | None, out: Path, scenario: Scenario, logs: Path, started_wall: float
+    code: int | None, out: Path, scenario: Scenario, options: LaunchOptions, started_wall: float
 ) -> str:
     """Complete the folder of a world that died mid-run; the error message."""
     from swarm.results.recover import complete_run_folder
@@ -256,11 +259,12 @@ def _world_died(
         reason = f"the world process exited with status {code}"
     try:
         complete_run_folder(out, scenario.load_grid(), reason=reason, scenario=scenario,
-                            wall_time=time.monotonic() - started_wall)  # fmt: skip
+                            wall_time=time.monotonic() - started_wall,
+                            video=options.video)  # fmt: skip
         kept = f"{out / 'report.json'} is marked incomplete, with what was saved until then"
     except Exception as exc:  # the folder cannot be completed: say so, keep the first error
         kept = f"the run folder could not be completed: {exc}"
-    return f"{reason} mid-run; {kept}. {_log_tail(logs / 'world.log')}"
+    return f"{reason} mid-run; {kept}. {_log_tail(out / 'logs' / 'world.log')}"
 
 
 def _log_tail(log: Path) -> str:

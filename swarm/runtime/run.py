@@ -64,6 +64,7 @@ def run_scenario(
     compensation: bool = True,
     write: bool = True,
     plot: bool = True,
+    video: bool = False,
 ) -> RunResult:
     """Run ``scenario`` (overrides already applied) to its end.
 
@@ -77,6 +78,7 @@ def run_scenario(
         write: write the run folder (in-process runs only; a process run always writes it).
         plot: draw ``trajectories.png`` in the folder (in-process runs only; the world process
             always draws it).
+        video: also write ``trajectories.gif`` (and ``.mp4`` with imageio-ffmpeg).
 
     Raises:
         InputError: an unknown transport, or a process run of a scenario without a file.
@@ -98,7 +100,7 @@ def run_scenario(
         annotate_from_scenario(record, scenario)
         if not write:
             return RunResult(None, report_dict(record), record)
-        write_run_folder(folder, record, scenario.load_grid(), plot=plot)
+        write_run_folder(folder, record, scenario.load_grid(), plot=plot, video=video)
         return RunResult(folder, load_report(folder), record)
     if not scenario.source.is_file():
         raise InputError(
@@ -116,6 +118,7 @@ def run_scenario(
             controller=scenario.controller.name,
             progress=progress,
             compensation=compensation,
+            video=video,
         ),
     )
     return RunResult(folder, report)

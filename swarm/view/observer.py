@@ -1,4 +1,5 @@
-"""The live view's subscriber: drains the world's messages into a :class:`~swarm.view.model.LiveModel`.
+"""The live view's subscriber: drains the world's messages into a
+:class:`~swarm.view.model.LiveModel`.
 
 It only subscribes (bounded rings that drop their oldest sample when the view falls behind) and
 asks the map queryable, so however slow the view or its browsers are, the world never waits for
