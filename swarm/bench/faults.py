@@ -169,15 +169,21 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
-    for k, pt in enumerate(_points(args, controllers)):
-        folder = out / f"run{k:03d}"
-        rows.append(run(pt, folder, args.seed))
-        r = rows[-1]
-        print(f"[{k + 1}] {r['name']} {r['controller']} delay {r['delay_ms']:g} loss "
-              f"{r['loss']:g} comp {r['compensation']}: {r['arrived']}/{r['total']} arrived, "
-              f"{r['collisions']} collisions, min sep {r['min_separation']}",
-              flush=True)  # fmt: skip
-        (out / "faults.json").write_text(json.dumps({"seed": args.seed, "rows": rows}, indent=2))
+    from swarm.runtime.progress import Progress
+
+    points = list(_points(args, controllers))
+    with Progress(len(points), "bench faults", unit="runs") as bar:
+        for k, pt in enumerate(points):
+            folder = out / f"run{k:03d}"
+            rows.append(run(pt, folder, args.seed))
+            r = rows[-1]
+            bar.advance(note=f"{r['name']} {r['controller']} delay {r['delay_ms']:g} loss "
+                        f"{r['loss']:g} comp {r['compensation']}: {r['arrived']}/{r['total']} "
+                        f"arrived, {r['collisions']} collisions, min sep "
+                        f"{r['min_separation']}")  # fmt: skip
+            (out / "faults.json").write_text(
+                json.dumps({"seed": args.seed, "rows": rows}, indent=2)
+            )
     _plot(rows, out / "faults.png")
     print(_table(rows, args.markdown))
     print(f"wrote {out / 'faults.json'} and {out / 'faults.png'}")

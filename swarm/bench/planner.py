@@ -155,60 +155,63 @@ def run(args: argparse.Namespace) -> int:
         "queries": args.queries,
         "baseline_queries": args.baseline_queries,
     }
-    for name in args.maps:
-        base = data / MAPS[name]
-        map_file = base / f"{name}.map"
-        grid = load_map(map_file, resolution=1.0)
-        h = grid.height
-        allq = _scen(base / f"{name}.map.scen")
-        ref_all = _reference(base, name, allq)
-        idx = np.linspace(0, len(allq) - 1, min(args.queries, len(allq))).round().astype(int)
-        queries = [allq[i] for i in idx]
-        refs = [ref_all[i] for i in idx]
-        points = [
-            ((float(sx), float(h - sy)), (float(gx), float(h - gy)))
-            for sx, sy, gx, gy, _ in queries
-        ]
-        t0 = time.perf_counter()
-        planner = ThetaStar(grid)
-        setup = time.perf_counter() - t0
-        planner.plan(*points[-1])  # warm-up
-        ours, ratios = [], []
-        for (s, g), ref in zip(points, refs, strict=True):
+    from swarm.runtime.progress import Progress
+
+    with Progress(len(args.maps), "bench planner", unit="maps") as bar:
+        for name in args.maps:
+            base = data / MAPS[name]
+            map_file = base / f"{name}.map"
+            grid = load_map(map_file, resolution=1.0)
+            h = grid.height
+            allq = _scen(base / f"{name}.map.scen")
+            ref_all = _reference(base, name, allq)
+            idx = np.linspace(0, len(allq) - 1, min(args.queries, len(allq))).round().astype(int)
+            queries = [allq[i] for i in idx]
+            refs = [ref_all[i] for i in idx]
+            points = [
+                ((float(sx), float(h - sy)), (float(gx), float(h - gy)))
+                for sx, sy, gx, gy, _ in queries
+            ]
             t0 = time.perf_counter()
-            path = planner.plan(s, g)
-            ours.append(time.perf_counter() - t0)
-            ratios.append(path.length / ref)
-        entry: dict[str, Any] = {
-            "size": [grid.width, grid.height],
-            "scen_indices": idx.tolist(),
-            "ours_median_ms": 1e3 * statistics.median(ours),
-            "ours_mean_ms": 1e3 * statistics.fmean(ours),
-            "ours_max_ms": 1e3 * max(ours),
-            "ours_setup_ms": 1e3 * setup,
-            "length_ratio_mean": statistics.fmean(ratios),
-            "length_ratio_max": max(ratios),
-            "length_ratio_min": min(ratios),
-        }
-        if args.baseline_queries > 0:
-            nb = min(args.baseline_queries, len(queries))
-            # scen corner (x, y) = top-left corner of MovingAI cell (x, y) = our cell (x, H-1-y)
-            cells = [((sx, h - 1 - sy), (gx, h - 1 - gy)) for sx, sy, gx, gy, _ in queries[:nb]]
-            times, lengths, note = _baseline(grid.occupied, cells)
-            entry["baseline_note"] = note
-            if times:
-                ours_same = ours[:nb]
-                entry["baseline_median_ms"] = 1e3 * statistics.median(times)
-                entry["ours_median_ms_same_queries"] = 1e3 * statistics.median(ours_same)
-                entry["speedup_same_queries"] = statistics.median(times) / statistics.median(
-                    ours_same
-                )
-                entry["baseline_length_ratio"] = [
-                    ln / r for ln, r in zip(lengths, refs[:nb], strict=True)
-                ]
-                entry["baseline_failed"] = sum(math.isnan(x) for x in lengths)
-        results["maps"][name] = entry
-        print(f"{name}: done", file=sys.stderr, flush=True)
+            planner = ThetaStar(grid)
+            setup = time.perf_counter() - t0
+            planner.plan(*points[-1])  # warm-up
+            ours, ratios = [], []
+            for (s, g), ref in zip(points, refs, strict=True):
+                t0 = time.perf_counter()
+                path = planner.plan(s, g)
+                ours.append(time.perf_counter() - t0)
+                ratios.append(path.length / ref)
+            entry: dict[str, Any] = {
+                "size": [grid.width, grid.height],
+                "scen_indices": idx.tolist(),
+                "ours_median_ms": 1e3 * statistics.median(ours),
+                "ours_mean_ms": 1e3 * statistics.fmean(ours),
+                "ours_max_ms": 1e3 * max(ours),
+                "ours_setup_ms": 1e3 * setup,
+                "length_ratio_mean": statistics.fmean(ratios),
+                "length_ratio_max": max(ratios),
+                "length_ratio_min": min(ratios),
+            }
+            if args.baseline_queries > 0:
+                nb = min(args.baseline_queries, len(queries))
+                # scen corner (x, y) = top-left corner of MovingAI cell (x, y) = our cell (x, H-1-y)
+                cells = [((sx, h - 1 - sy), (gx, h - 1 - gy)) for sx, sy, gx, gy, _ in queries[:nb]]
+                times, lengths, note = _baseline(grid.occupied, cells)
+                entry["baseline_note"] = note
+                if times:
+                    ours_same = ours[:nb]
+                    entry["baseline_median_ms"] = 1e3 * statistics.median(times)
+                    entry["ours_median_ms_same_queries"] = 1e3 * statistics.median(ours_same)
+                    entry["speedup_same_queries"] = statistics.median(times) / statistics.median(
+                        ours_same
+                    )
+                    entry["baseline_length_ratio"] = [
+                        ln / r for ln, r in zip(lengths, refs[:nb], strict=True)
+                    ]
+                    entry["baseline_failed"] = sum(math.isnan(x) for x in lengths)
+            results["maps"][name] = entry
+            bar.advance(note=f"{name} done")
     first = args.maps[0]
     fq = _scen(data / MAPS[first] / f"{first}.map.scen")[0]
     hf = load_map(data / MAPS[first] / f"{first}.map").height

@@ -251,9 +251,13 @@ def main(args: argparse.Namespace) -> int:
     if not counts or min(counts) < 1 or not (args.rate > 0 and args.seconds > 0):
         raise InputError("need agent counts >= 1, rate and seconds > 0", field="--agents")
     rows = []
-    for n in counts:
-        rows.append(run_one(n, rate=args.rate, seconds=args.seconds, warmup=args.warmup,
-                            topology=args.topology))  # fmt: skip
+    from swarm.runtime.progress import Progress
+
+    with Progress(len(counts), "bench runtime", unit="agent counts") as bar:
+        for n in counts:
+            rows.append(run_one(n, rate=args.rate, seconds=args.seconds, warmup=args.warmup,
+                                topology=args.topology))  # fmt: skip
+            bar.advance(note=f"{n} agents done")
     table = Table(title=f"runtime ({args.topology}), realtime at {args.rate:g} Hz, "
                   f"{os.cpu_count()} cores")  # fmt: skip
     cols = ("agents", "world lat. median [ms]", "world p99 [ms]", "observer median [ms]",

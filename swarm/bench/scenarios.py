@@ -302,16 +302,19 @@ def run_bench(
         for f in files for c in controllers for s in range(seeds[c])
     ]  # fmt: skip
     rows: list[dict[str, Any]] = []
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for row in pool.map(_job, tasks):
+    from swarm.runtime.progress import Progress
+
+    with Progress(len(tasks), "bench scenarios", unit="runs", enabled=progress) as bar:
+        if jobs > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                for row in pool.map(_job, tasks):
+                    rows.append(row)
+                    bar.advance(note=_progress_note(row))
+        else:
+            for task in tasks:
+                row = _job(task)
                 rows.append(row)
-                _progress_line(row, progress)
-    else:
-        for task in tasks:
-            row = _job(task)
-            rows.append(row)
-            _progress_line(row, progress)
+                bar.advance(note=_progress_note(row))
     if plots:
         _plots(rows, files, controllers, out)
     for row in rows:
@@ -319,17 +322,13 @@ def run_bench(
     return {"runs": rows, "summary": summarise(rows, controllers)}
 
 
-def _progress_line(row: Mapping[str, Any], on: bool) -> None:
-    if not on:
-        return
+def _progress_note(row: Mapping[str, Any]) -> str:
     span = row["makespan"]
-    print(
-        f"{Path(row['file']).stem:<18} {row['controller']:<18} seed {row['seed']:<2} "
+    return (
+        f"{Path(row['file']).stem} {row['controller']} seed {row['seed']} "
         f"{row['arrived']}/{row['total']} aa={row['agent_agent']} ao={row['agent_obstacle']} "
         f"span={'-' if span is None else f'{span:.2f}'} dl={row['deadlocks']} "
-        f"wall={row['bench_wall']:.1f}s",
-        file=sys.stderr,
-        flush=True,
+        f"wall={row['bench_wall']:.1f}s"
     )
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 from types import FrameType
 
 from swarm.results.report import load_report
+from swarm.runtime.progress import Progress
 from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.wire import keys
 from swarm.wire import messages as m
@@ -204,7 +205,8 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         started: set[str] = set()
         started_wall = time.monotonic()
         limit = scenario.world.time_limit
-        with _Progress(options.progress, limit, scenario.name) as bar:
+        show = options.progress and sys.stderr.isatty()
+        with Progress(limit, scenario.name, unit="s simulated", enabled=show) as bar:
             while wproc.poll() is None:
                 for item in events.drain():
                     try:
@@ -276,37 +278,3 @@ def _log_tail(log: Path) -> str:
 
 def _world_failed(code: int | None, log: Path) -> str:
     return f"the world process exited with status {code}. {_log_tail(log)}"
-
-
-class _Progress:
-    """A rich progress bar of simulated time (or nothing)."""
-
-    def __init__(self, enabled: bool, limit: float, name: str) -> None:
-        self.enabled = enabled and sys.stderr.isatty()
-        self.limit = limit
-        self.name = name
-        self._bar: object = None
-        self._task: object = None
-
-    def __enter__(self) -> _Progress:
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            bar = Progress(
-                TextColumn("[bold]{task.description}"), BarColumn(),
-                TextColumn("{task.completed:.1f}/{task.total:.0f} s simulated"),
-                TimeElapsedColumn(), console=Console(stderr=True), transient=True,
-            )  # fmt: skip
-            bar.start()
-            self._task = bar.add_task(self.name, total=self.limit)
-            self._bar = bar
-        return self
-
-    def update(self, t: float) -> None:
-        if self._bar is not None:
-            self._bar.update(self._task, completed=min(t, self.limit))  # type: ignore[attr-defined]
-
-    def __exit__(self, *exc: object) -> None:
-        if self._bar is not None:
-            self._bar.stop()  # type: ignore[attr-defined]
