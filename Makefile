@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-netns bench lint typecheck clean
+.PHONY: demo test test-slow test-netns test-browser chromium bench lint typecheck clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,20 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
+
+# The pages in a real headless Chromium (tests/test_browser.py; `make test` runs them too when a
+# Chromium is there, and skips them with the reason when not).
+test-browser: $(STAMP) chromium
+	$(BIN)/python -m pytest -m browser -q tests/test_browser.py
+
+# Debian's chromium, installed when missing (as root, with apt); nothing is downloaded otherwise.
+chromium:
+	@if command -v chromium >/dev/null || [ -n "$$SWARM_CHROMIUM" ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing Debian's chromium for the browser tests"; \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) \
+			>/dev/null 2>&1 || echo "could not install chromium: the browser tests will skip"; \
+	else echo "no chromium and no root apt: the browser tests will skip (set SWARM_CHROMIUM)"; fi
 
 # Multi-host deployment emulated in network namespaces (root, `ip netns`, `nft`).
 test-netns: $(STAMP)

@@ -49,9 +49,9 @@ def write_animation(
     grid: OccupancyGrid | None,
     *,
     fps: int = 10,
-    max_seconds: float = 30.0,
+    max_seconds: float = 20.0,
     trail: float = 5.0,
-    dpi: int = 80,
+    dpi: int = 72,
     mp4: bool | None = None,
 ) -> list[Path]:
     """Write ``out/trajectories.gif`` (and ``out/trajectories.mp4`` when ``mp4``, by default
@@ -69,7 +69,7 @@ def write_animation(
     t0 = float(data["t0"])  # type: ignore[arg-type]
     scale = float(data["scale"])  # type: ignore[arg-type]
     agents: list[dict[str, Any]] = data["agents"]  # type: ignore[assignment]
-    step = max(1, int(np.ceil(frames / (fps * max_seconds))))  # frames skipped per GIF frame
+    step = max(1, int(np.ceil((frames - 1) / (fps * max_seconds))))  # run frames per GIF frame
     shown = list(range(0, frames, step))
     if shown and shown[-1] != frames - 1:
         shown.append(frames - 1)
@@ -134,6 +134,7 @@ def write_animation(
         discs.set_offsets(np.asarray(pos).reshape(-1, 2))
         discs.set_widths(sizes)  # diameters [m]
         discs.set_heights(sizes)
+        discs.set_angles(np.zeros(len(sizes)))
         discs.set_facecolor(colours)
         trails.set_segments(segs)
         seen = contacts[contacts[:, 0] <= t + 1e-9]
@@ -167,15 +168,13 @@ def write_animation(
         rgba = np.asarray(canvas.buffer_rgba())  # type: ignore[attr-defined]
         rgb = np.ascontiguousarray(rgba[..., :3])
         frame_img = Image.fromarray(rgb)
-        if not images:  # one palette for every frame, from the first one plus every status
-            swatch = Image.new("RGB", (len(STATUS_COLOURS) + 1, 1))
-            for i, col in enumerate([*STATUS_COLOURS.values(), CONTACT_COLOUR]):
-                swatch.putpixel((i % swatch.width, 0), tuple(int(col[j : j + 2], 16)
-                                                            for j in (1, 3, 5)))  # fmt: skip
-            both = Image.new("RGB", (frame_img.width + swatch.width, frame_img.height))
-            both.paste(frame_img, (0, 0))
-            both.paste(swatch, (frame_img.width, 0))
-            palette = both.quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+        if not images:  # one palette for every frame: the first frame's, plus every status
+            own = frame_img.quantize(colors=48, method=Image.Quantize.MEDIANCUT)
+            colours = list(own.getpalette() or [])[: 3 * 48]
+            for col in [*STATUS_COLOURS.values(), CONTACT_COLOUR]:
+                colours += [int(col[j : j + 2], 16) for j in (1, 3, 5)]
+            palette = Image.new("P", (1, 1))
+            palette.putpalette(colours + colours[:3] * (256 - len(colours) // 3))
         images.append(frame_img.quantize(palette=palette, dither=Image.Dither.NONE))
         if video is not None:
             video.send(rgb.tobytes())
