@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+from test_replay import _record
 
 from swarm.results.animation import write_animation
-from test_replay import _record
 
 
 def test_the_gif_animates_the_run(tmp_path: Path) -> None:

@@ -10,7 +10,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
 from browser import Browser, chromium_or_skip, png_difference, png_stats
 from conftest import OPEN_MAP, ROOT, Procs
 

@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import Procs, wait_for, write_scenario
 from mcapcheck import read_mcap
 

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from mcapcheck import read_mcap
+
 from swarm.core.grid import OccupancyGrid
-from swarm.results.recover import complete_run_folder, recover_mcap
 from swarm.results.record import AgentOutcome, RunRecord
+from swarm.results.recover import complete_run_folder, recover_mcap
 from swarm.results.stream import RunStream
 from swarm.wire import messages as m
 

@@ -9,8 +9,8 @@ import urllib.request
 
 import numpy as np
 import pytest
-
 from conftest import OPEN_MAP, Procs
+
 from swarm.transport.inproc import InProcBus
 from swarm.view.live import live_page
 from swarm.view.model import LiveModel
