@@ -16,7 +16,7 @@ from mcapcheck import read_mcap
 from swarm.core.grid import OccupancyGrid
 from swarm.results.record import AgentOutcome, RunRecord
 from swarm.results.recover import complete_run_folder, recover_mcap
-from swarm.results.stream import RunStream
+from swarm.results.stream import SCENE_DT, RunStream
 from swarm.wire import messages as m
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +57,7 @@ def test_rows_are_on_disk_at_once_and_the_report_is_checkpointed(tmp_path: Path)
     assert got.schemas == {"/world/map": "foxglove.Grid", "/world/bodies": "foxglove.SceneUpdate",
                            "/world/contacts": "foxglove.SceneUpdate",
                            "/world/events": "foxglove.Log"}  # fmt: skip
-    assert got.counts["/world/bodies"] == 41 and got.counts["/world/contacts"] == 1
+    assert got.counts["/world/bodies"] == 21 and got.counts["/world/contacts"] == 1  # 10 Hz
     assert (got.start, got.end) == (0.0, 2.0)
     assert got.per_agent_second["a2"] == {0, 1, 2}
     assert got.logs == ["arrived a1"] and got.map_size == (80, 50)
@@ -106,7 +106,7 @@ def test_a_writer_killed_by_sigkill_leaves_a_folder_that_can_be_completed(tmp_pa
     assert csv_last >= flushed[-1]
     rec = complete_run_folder(tmp_path, GRID, reason="the world process was killed by SIGKILL")
     got = read_mcap(tmp_path / "run.mcap")  # now complete
-    assert got.end >= flushed[-1] - 1e-9  # everything up to the last flush is kept
+    assert got.end >= flushed[-1] - SCENE_DT - 1e-9  # everything up to the last flush is kept
     assert got.per_agent_second["a1"] >= set(range(int(flushed[-1]) + 1))
     rep = json.loads((tmp_path / "report.json").read_text())
     assert rep["complete"] is False

@@ -5,8 +5,10 @@
 
 * ``trajectories.csv``: the header at the start, then the rows of every state broadcast appended
   and flushed to the operating system at once (a SIGKILL loses nothing the world broadcast);
-* ``run.mcap``: the Foxglove scene of :mod:`swarm.results.scene` (map, bodies, paths, contacts,
-  events), its chunk finished and flushed every ``flush_every`` [s, wall] (1 s);
+* ``run.mcap``: the Foxglove scene of :mod:`swarm.results.scene` (map, paths, contacts, events,
+  and the bodies at most every :data:`SCENE_DT` simulated seconds: 10 per simulated second, which
+  keeps the cost per broadcast down with many agents), its chunk finished and flushed every
+  ``flush_every`` [s, wall] (1 s);
 * ``report.json``: a checkpoint of the record every ``flush_every`` (``"complete": false``,
   written to a temporary file and renamed, so a reader never sees half a file).
 
@@ -39,7 +41,10 @@ if TYPE_CHECKING:
     from swarm.core.grid import OccupancyGrid
     from swarm.wire.messages import Event, State
 
-__all__ = ["RunStream", "open_mcap_writer", "write_json", "write_mcap"]
+__all__ = ["SCENE_DT", "RunStream", "open_mcap_writer", "write_json", "write_mcap"]
+
+SCENE_DT = 0.1
+"""[s, simulated] between two ``/world/bodies`` messages of ``run.mcap`` (at least)."""
 
 
 def write_json(path: Path, data: object) -> None:
@@ -102,6 +107,8 @@ class RunStream:
         self.scene = FoxgloveScene(context)
         self.scene.map(grid)
         self._contacts = 0
+        self._scene_t = -float("inf")  # simulated time of the last bodies message
+        self._skipped: tuple[Any, ...] | None = None
         self._last_flush = clock()
         self._last: dict[str, tuple[float, float]] = {}
         self.driven: dict[str, float] = {}  # [m] driven length per agent so far
@@ -133,7 +140,12 @@ class RunStream:
         if lines:
             self._csv.write("\n".join(lines) + "\n")
             self._csv.flush()
-        self.scene.bodies(t, msg.ids, pos, msg.radii, statuses)
+        if t >= self._scene_t + SCENE_DT - 1e-9:
+            self.scene.bodies(t, msg.ids, pos, msg.radii, statuses)
+            self._scene_t = t
+            self._skipped = None
+        else:  # kept, so that the last state is in the file whatever its time
+            self._skipped = (t, msg.ids, pos, msg.radii, list(statuses))
         for kind, tc, xc, yc in contacts[self._contacts :]:
             self.scene.contact(tc, xc, yc, kind)
         self._contacts = max(self._contacts, len(contacts))
@@ -174,6 +186,8 @@ class RunStream:
             return
         self.closed = True
         self._csv.close()
+        if self._skipped is not None:
+            self.scene.bodies(*self._skipped)
         self._writer.close()
 
     def finish(
@@ -249,7 +263,9 @@ def write_mcap(path: Path, record: RunRecord, grid: OccupancyGrid | None) -> Pat
         ei = 0
         if len(traj):
             cuts = np.flatnonzero(np.diff(traj[:, 0])) + 1
-            for block in np.split(traj, cuts):
+            scene_t = -float("inf")
+            blocks = np.split(traj, cuts)
+            for n_block, block in enumerate(blocks):
                 t = float(block[0, 0])
                 while ei < len(events) and events[ei][0] <= t + 1e-9:
                     scene.event(*events[ei])
@@ -258,6 +274,9 @@ def write_mcap(path: Path, record: RunRecord, grid: OccupancyGrid | None) -> Pat
                     c = contacts[ci]
                     scene.contact(float(c["t"]), float(c["x"]), float(c["y"]), str(c["kind"]))
                     ci += 1
+                if t < scene_t + SCENE_DT - 1e-9 and n_block != len(blocks) - 1:
+                    continue
+                scene_t = t
                 bids = [ids[int(k)] for k in block[:, 1]]
                 statuses = []
                 for agent_id in bids:
