@@ -273,7 +273,7 @@ def _log_tail(log: Path) -> str:
     tail = ""
     with contextlib.suppress(OSError):
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-15:])
-    return f"The end of {log}:\n{tail}"
+    return f"The end of {log}:\n{tail}" if tail.strip() else f"{log} is empty."
 
 
 def _world_failed(code: int | None, log: Path) -> str:
