@@ -16,7 +16,11 @@ broadcast) and ``--warmup`` seconds more, it measures for ``--seconds``:
   talk to the world only and peers do not relay, so an observer cannot see the commands;
 * CPU [% of one core] of each agent process over the window (``/proc/<pid>/stat``), and of the
   world;
-* resident memory [MiB] of each agent process at the end of the window (``VmRSS``).
+* resident memory [MiB] of each agent process at the end of the window (``VmRSS``);
+* with ``--view on`` (or ``both``: each N without and then with, side by side), a ``swarm view``
+  process watches the world during the whole run, with one browser stand-in reading its event
+  stream and one that connects and never reads (a stalled browser): the world's latency and CPU
+  with and without it, and the view's own CPU.
 
 Prints a table and writes JSON (``--json``). Linux only (``/proc``). Timings on a shared
 machine vary; quote medians.
@@ -65,6 +69,13 @@ def register(subparsers: Any) -> None:
         default="peer",
         help="peer: agents connect to the world (as `swarm run`); router: all are clients "
         "of a `swarm router` (adds a hop, allows the observer latency)",
+    )
+    p.add_argument(
+        "--view",
+        choices=["off", "on", "both"],
+        default="off",
+        help="a `swarm view` watching the world (with a reading and a stalled browser); "
+        "both: every count without and with it, side by side",
     )
     p.add_argument("--json", default="runs/bench-runtime.json", help="write the results here")
     p.set_defaults(func=main)
@@ -136,10 +147,53 @@ def _end(procs: list[subprocess.Popen[bytes]]) -> None:
             p.wait()
 
 
+class _Browsers:
+    """Stand-ins for two browsers of a ``swarm view`` page: one reads its event stream in a
+    thread, one connects and never reads (a stalled tab)."""
+
+    def __init__(self, url: str) -> None:
+        import threading
+        import urllib.parse
+
+        u = urllib.parse.urlsplit(url)
+        self.frames = 0
+        self._stop = False
+        self._stalled = socket.create_connection((u.hostname or "127.0.0.1", u.port or 80))
+        self._stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        self._stalled.sendall(b"GET /stream HTTP/1.1\r\nHost: x\r\n\r\n")
+        self._reader = threading.Thread(target=self._read, args=(url + "stream",), daemon=True)
+        self._reader.start()
+
+    def _read(self, url: str) -> None:
+        import urllib.request
+
+        try:
+            with urllib.request.urlopen(url, timeout=30) as resp:
+                while not self._stop:
+                    line = resp.readline()
+                    if not line:
+                        return
+                    if line.startswith(b"data: "):
+                        self.frames += 1
+        except OSError:
+            return
+
+    def close(self) -> None:
+        self._stop = True
+        self._stalled.close()
+
+
 def run_one(
-    n: int, *, rate: float, seconds: float, warmup: float, topology: str = "peer"
+    n: int,
+    *,
+    rate: float,
+    seconds: float,
+    warmup: float,
+    topology: str = "peer",
+    view: bool = False,
 ) -> dict[str, Any]:
-    """One measurement with ``n`` agent processes; returns the result row."""
+    """One measurement with ``n`` agent processes (and a watching ``swarm view`` when
+    ``view``); returns the result row."""
     from swarm.transport.zenoh import ZenohOptions, open_transport
     from swarm.wire import keys
     from swarm.wire import messages as m
@@ -178,6 +232,17 @@ def run_one(
                 stdout=logs, stderr=logs, cwd=ROOT,
             )  # fmt: skip
             procs.append(world)
+            viewer = browsers = None
+            if view:
+                viewer = subprocess.Popen([*py, "view", "--name", name, *agent_net, "--port", "0"],
+                                          stdout=subprocess.PIPE, stderr=logs, cwd=ROOT,
+                                          text=True)  # fmt: skip
+                procs.append(viewer)  # type: ignore[arg-type]
+                assert viewer.stdout is not None
+                line = viewer.stdout.readline()
+                if not line.startswith("swarm view: http"):
+                    raise RuntimeError(f"the view did not start: {line!r}")
+                browsers = _Browsers(line.split()[2])
             transport = open_transport(options, "agent")
             states = transport.subscribe(keys.state_key(name), capacity=64)
             cmds = transport.subscribe(keys.cmd_wildcard(name), capacity=100_000)
@@ -202,11 +267,16 @@ def run_one(
                 transport.wait(0.1)
             time.sleep(warmup)
             pids = [a.pid for a in agents if a.poll() is None]
-            cpu0 = {p: _cpu_seconds(p) for p in [world.pid, *pids]}
+            watched = [world.pid, *pids] + ([viewer.pid] if viewer is not None else [])
+            cpu0 = {p: _cpu_seconds(p) for p in watched}
+            frames0 = browsers.frames if browsers is not None else 0
             t0 = time.monotonic()
             observed = _observe(transport, states, cmds, t0 + seconds)
             wall = time.monotonic() - t0
             cpu1 = {p: _cpu_seconds(p) for p in cpu0 if Path(f"/proc/{p}").exists()}
+            frames = (browsers.frames - frames0) if browsers is not None else 0
+            if browsers is not None:
+                browsers.close()
             rss = [_rss_mib(p) for p in pids if p in cpu1]
             transport.publish(keys.control_key(name), m.encode(m.Control("end", "benchmark done")))
             world.wait(60)
@@ -236,7 +306,11 @@ def run_one(
         "world_cpu_pct": 100.0 * (cpu1.get(world.pid, cpu0[world.pid]) - cpu0[world.pid]) / wall,
         "agents_alive": len(agent_cpu),
         "cores": os.cpu_count(),
-    }
+        "view": view,
+        "view_cpu_pct": (100.0 * (cpu1[viewer.pid] - cpu0[viewer.pid]) / wall
+                         if viewer is not None and viewer.pid in cpu1 else None),
+        "view_frames_per_s": round(frames / wall, 1) if view else None,
+    }  # fmt: skip
 
 
 def main(args: argparse.Namespace) -> int:
@@ -253,16 +327,19 @@ def main(args: argparse.Namespace) -> int:
     rows = []
     from swarm.runtime.progress import Progress
 
-    with Progress(len(counts), "bench runtime", unit="agent counts") as bar:
+    views = {"off": [False], "on": [True], "both": [False, True]}[args.view]
+    with Progress(len(counts) * len(views), "bench runtime", unit="runs") as bar:
         for n in counts:
-            rows.append(run_one(n, rate=args.rate, seconds=args.seconds, warmup=args.warmup,
-                                topology=args.topology))  # fmt: skip
-            bar.advance(note=f"{n} agents done")
+            for v in views:
+                rows.append(run_one(n, rate=args.rate, seconds=args.seconds, warmup=args.warmup,
+                                    topology=args.topology, view=v))  # fmt: skip
+                bar.advance(note=f"{n} agents{' with a view' if v else ''} done")
     table = Table(title=f"runtime ({args.topology}), realtime at {args.rate:g} Hz, "
                   f"{os.cpu_count()} cores")  # fmt: skip
     cols = ("agents", "world lat. median [ms]", "world p99 [ms]", "observer median [ms]",
             "observer p99 [ms]", "agent CPU median [%]", "agent CPU max [%]",
-            "agent RSS [MiB]", "world CPU [%]")  # fmt: skip
+            "agent RSS [MiB]", "world CPU [%]", "view", "view CPU [%]",
+            "view frames/s")  # fmt: skip
     for col in cols:
         table.add_column(col, justify="right")
 
@@ -273,7 +350,9 @@ def main(args: argparse.Namespace) -> int:
         table.add_row(str(r["agents"]), f(r["latency_median_ms"], 2), f(r["latency_p99_ms"], 2),
                       f(r["observer_latency_median_ms"], 2), f(r["observer_latency_p99_ms"], 2),
                       f(r["agent_cpu_pct_median"]), f(r["agent_cpu_pct_max"]),
-                      f(r["agent_rss_mib_median"]), f(r["world_cpu_pct"]))  # fmt: skip
+                      f(r["agent_rss_mib_median"]), f(r["world_cpu_pct"]),
+                      "on" if r["view"] else "off", f(r["view_cpu_pct"]),
+                      f(r["view_frames_per_s"]))  # fmt: skip
     Console(width=None if sys.stdout.isatty() else 160).print(table)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
