@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
 import signal
 import time
@@ -53,11 +55,16 @@ def test_a_world_killed_by_sigkill_leaves_its_record_up_to_the_last_second(
     csv = out / "trajectories.csv"
     seen: list[tuple[float, float]] = []  # (wall, newest simulated time on disk)
 
-    def far_enough() -> bool:
+    def far_enough() -> bool:  # every agent has driven for 4 s (the checkpoint says when)
         seen.append((time.monotonic(), _csv_time(csv)))
-        return seen[-1][1] >= 6.0
+        try:
+            spawns = [a["spawn_time"] for a in json.loads((out / "report.json").read_text())
+                      ["agents"]]  # fmt: skip
+        except (OSError, ValueError, KeyError):
+            return False
+        return len(spawns) == 6 and None not in spawns and seen[-1][1] >= max(spawns) + 4.0
 
-    wait_for(far_enough, 120, "6 s of trajectory on disk")
+    wait_for(far_enough, 180, "every agent driving for 4 s, on disk")
     worlds = [p for p, cmd in _children(run.pid) if " world " in cmd]
     assert len(worlds) == 1, _children(run.pid)
     killed_at = time.monotonic()
@@ -73,13 +80,18 @@ def test_a_world_killed_by_sigkill_leaves_its_record_up_to_the_last_second(
     assert rep["sim_time"] >= seen[-1][1] - 1e-9
     assert rep["total"] == 6
     assert {a["status"] for a in rep["agents"]} <= {"timeout", "arrived"}
-    assert all(a["path_length"] > 1.0 for a in rep["agents"])  # from the CSV
+    rows = [line.split(",") for line in csv.read_text().splitlines()[1:]]
+    for a in rep["agents"]:  # driven lengths from the whole CSV, not the older checkpoint
+        xy = [(float(r[2]), float(r[3])) for r in rows if r[1] == a["id"]]
+        driven = sum(math.dist(p, q) for p, q in itertools.pairwise(xy))
+        assert a["path_length"] == pytest.approx(driven, abs=1e-6) and driven > 0.1
     assert _csv_time(csv) >= seen[-1][1]
     got = read_mcap(out / "run.mcap")  # rewritten complete: any MCAP tool opens it
     assert got.schemas["/world/bodies"] == "foxglove.SceneUpdate"
     assert got.end >= before
-    for k in range(6):  # one message per agent per simulated second, up to then
-        assert got.per_agent_second[f"a{k + 1}"] >= set(range(3, int(before)))
+    for a in rep["agents"]:  # one message per agent per simulated second, up to then
+        want = set(range(math.ceil(a["spawn_time"]), int(before)))
+        assert got.per_agent_second[a["id"]] >= want, a["id"]
     for name in ("replay.html", "trajectories.png", "logs/world.log"):
         assert (out / name).is_file(), name
     assert "incomplete" in (out / "replay.html").read_text().lower()
