@@ -79,6 +79,17 @@ def doorway() -> Grid:
     return occ
 
 
+def two_doors() -> Grid:
+    """Two 8 m x 10 m rooms (free [0.2, 8.2] and [8.4, 16.4] in x, [0.2, 10.2] in y) split by a
+    0.2 m wall at x in [8.2, 8.4] with two 1.2 m doors: A at y in [2.0, 3.2], B at y in
+    [7.4, 8.6] (a scenario closes one of them at runtime)."""
+    occ = _room(16.6, 10.4)
+    _fill(occ, 8.2, 0.0, 8.4, 10.4)
+    _fill(occ, 8.2, 2.0, 8.4, 3.2, value=False)
+    _fill(occ, 8.2, 7.4, 8.4, 8.6, value=False)
+    return occ
+
+
 def crossing() -> Grid:
     """20 m x 20 m, everything blocked but two 2 m corridors crossing at (10, 10):
     free x in [0.2, 19.8], y in [9, 11] and x in [9, 11], y in [0.2, 19.8]."""
@@ -94,6 +105,7 @@ MAPS: dict[str, Callable[[], Grid]] = {
     "corridor.png": corridor,
     "doorway.png": doorway,
     "crossing.png": crossing,
+    "two_doors.png": two_doors,
 }
 
 

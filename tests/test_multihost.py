@@ -30,6 +30,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from conftest import wait_for, write_scenario
 from test_compose import compose, service_argv, service_env
@@ -297,3 +298,64 @@ def test_router_world_agents_on_separate_hosts(tmp_path: Path, lab: Lab) -> None
     status = {a["id"]: a["status"] for a in rep["agents"]}
     assert status == {"a1": "arrived", "a2": "lost"}, status
     print(f"\nnetns: cut-off agent marked lost {detect:.2f} s after the cut (lease 2 s)")
+
+
+DOORS = """name = "edit_doors"
+[map]
+file = "{root}/maps/two_doors.png"
+resolution = 0.1
+[world]
+time_limit = 90
+mode = "realtime"
+[[groups]]
+kind = "line"
+count = 3
+starts = [[1.5, 1.5], [1.5, 4.5]]
+goals = [[13.5, 1.5], [13.5, 4.5]]
+"""
+
+
+def test_swarm_edit_from_another_host_makes_remote_agents_replan(tmp_path: Path, lab: Lab) -> None:
+    """``swarm edit`` on one host closes a door in front of agents on another host, whose world
+    runs on a third: the agents replan through the other door and arrive; bad edits exit 2."""
+    router_ep = f"tcp/{lab.ip('router')}:7447"
+    client = ["--mode", "client", "--connect", router_ep]
+    scenario = tmp_path / "doors.toml"
+    scenario.write_text(DOORS.format(root=ROOT))
+    out = tmp_path / "run"
+    lab.start("router", ["swarm", "router", "--listen", "tcp/0.0.0.0:7447"], {})
+    world = lab.start("world", ["swarm", "world", "--scenario", str(scenario), "--name", "edits",
+                                "--out", str(out), *client], {})  # fmt: skip
+    agent_argv = ["swarm", "agent", "--scenario", str(scenario), "--name", "edits", *client]
+    agents = [lab.start("agent1", [*agent_argv, "--slot", aid], {}) for aid in ("a1", "a2", "a3")]
+    seen: list[dict[str, Any]] = []
+    watch = lab.start("watch", ["python", "-c", WATCH, router_ep, "edits"], {})
+    threading.Thread(target=_lines, args=(watch, seen), daemon=True).start()
+    wait_for(
+        lambda: sum(e["kind"] == "spawned" for e in list(seen)) == 3,
+        TIMEOUT,
+        "three agents spawned on the agent host",
+    )
+
+    def edit(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(["ip", "netns", "exec", lab.ns("watch"), PYTHON, "-m", "swarm",
+                               "edit", "--name", "edits", *client, *args], capture_output=True,
+                              text=True, timeout=60, cwd=ROOT)  # fmt: skip
+
+    done = edit("--add", "8.2,2.0,8.4,3.2")  # door A closes
+    assert done.returncode == 0 and "map version 1" in done.stdout, done.stdout + done.stderr
+    outside = edit("--add", "20,0,30,1")
+    assert outside.returncode == 2 and "outside the map" in outside.stderr, outside.stderr
+    malformed = edit("--add", "1,2,3")
+    assert malformed.returncode == 2 and "X0,Y0,X1,Y1" in malformed.stderr, malformed.stderr
+    for p in agents:
+        assert p.wait(TIMEOUT) == 0, _err(p)
+    _end_world(world)
+    rep = json.loads((out / "report.json").read_text())
+    assert {a["status"] for a in rep["agents"]} == {"arrived"}, rep["agents"]
+    assert all(a["replans"] >= 1 for a in rep["agents"]), rep["agents"]
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert rep["extra"]["map_version"] == 1
+    for aid, path in rep["extra"]["planned_paths"].items():
+        p = np.array(path)
+        assert not np.any((p[:, 1] > 1.9) & (p[:, 1] < 3.3) & (abs(p[:, 0] - 8.3) < 0.5)), aid

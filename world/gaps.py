@@ -10,6 +10,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import pymunk
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
@@ -185,4 +186,36 @@ def grid_obstacle_gap(
             reaches = np.minimum(reaches, best + radii[rows])
         d = distances_to_blocked(grid, positions[rows], reaches)
         best = min(best, float(np.min(d - radii[rows])))
+    return best
+
+
+def update_obstacle_gap(
+    grid: OccupancyGrid,
+    positions: NDArray[np.float64],
+    radii: NDArray[np.float64],
+    best: float,
+    space: pymunk.Space | None,
+    query: pymunk.ShapeFilter,
+) -> float:
+    """The smallest surface gap [m] between a disc and an obstacle so far: ``best`` lowered by
+    the discs at ``positions`` whose clearance lower bound says they could beat it, with exact
+    nearest-point queries in ``space`` (``None``: lazy obstacles, not every box is a shape, so
+    the grid's cells are asked, :func:`grid_obstacle_gap`)."""
+    cells = grid.world_to_cell(positions)
+    ix = np.clip(cells[:, 0], 0, grid.width - 1)
+    iy = np.clip(cells[:, 1], 0, grid.height - 1)
+    # Point-to-nearest-blocked-square >= centre clearance - (point offset + half diagonal).
+    clearance = grid.clearance[iy, ix]
+    lower = clearance - math.sqrt(2.0) * grid.resolution - radii
+    if space is None:
+        return grid_obstacle_gap(grid, positions, radii, clearance, lower, best)
+    xmin, xmax, ymin, ymax = grid.extent
+    reach_all = math.hypot(xmax - xmin, ymax - ymin) + 1.0
+    for k in np.flatnonzero(lower < best).tolist():
+        r = float(radii[k])
+        reach = (best + r) if math.isfinite(best) else reach_all
+        x, y = float(positions[k, 0]), float(positions[k, 1])
+        info = space.point_query_nearest((x, y), reach, query)
+        if info is not None:
+            best = min(best, float(info.distance) - r)
     return best

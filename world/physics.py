@@ -59,7 +59,7 @@ from swarm.core.grid import OccupancyGrid
 from swarm.core.obstacles import border, rectangles
 from world.batch import read_bodies, write_velocities
 from world.contacts import ContactLog
-from world.gaps import grid_obstacle_gap, min_surface_gap, spawn_refusal
+from world.gaps import min_surface_gap, spawn_refusal, update_obstacle_gap
 from world.tiles import LazyObstacles
 
 __all__ = ["AGENT", "LAZY_OBSTACLE_THRESHOLD", "OBSTACLE", "World", "WorldState"]
@@ -170,20 +170,14 @@ class World:
         self._space = space
         merged = rectangles(grid)
         lazy = len(merged) >= LAZY_OBSTACLE_THRESHOLD if lazy_obstacles is None else lazy_obstacles
+        self._lazy_args = (tile_cells, activation_period, activation_margin)
         # Lazy obstacle tiles (None: every box is a shape for good).
         self._lazy: LazyObstacles | None = None
-        if lazy:
-            self._lazy = LazyObstacles(
-                grid, space, self._make_boxes, tile_cells=tile_cells, period=activation_period,
-                margin=activation_margin, slop=COLLISION_SLOP,
-            )  # fmt: skip
-            boxes = border(grid)
-            self._obstacle_count = len(self._lazy.tiles.boxes) + len(boxes)
-        else:
-            boxes = np.concatenate([merged, border(grid)])
-            self._obstacle_count = len(boxes)
-        space.add(*self._make_boxes(boxes))
-        self._border_count = len(boxes)
+        self._map_shapes: list[pymunk.Shape] = []  # eager mode: the boxes of the blocked cells
+        self._set_obstacles(grid, merged, lazy)
+        walls = border(grid)
+        space.add(*self._make_boxes(walls))
+        self._border_count = len(walls)
         space.on_collision(AGENT, AGENT, begin=self._begin_agent_agent)
         space.on_collision(
             AGENT,
@@ -238,13 +232,16 @@ class World:
     def obstacle_count(self) -> int:
         """Number of static obstacle boxes, the four border walls included (all of them, in
         the space or not: see :attr:`static_shape_count`)."""
-        return self._obstacle_count
+        return self._border_count + (
+            len(self._lazy.tiles.boxes) if self._lazy is not None else len(self._map_shapes)
+        )
 
     @property
     def static_shape_count(self) -> int:
         """Number of obstacle boxes that are shapes in the physics space now (the four border
         walls included); :attr:`obstacle_count` unless obstacles are lazy."""
-        return self._border_count + (self._lazy.shape_count if self._lazy is not None else 0)
+        live = self._lazy.shape_count if self._lazy is not None else len(self._map_shapes)
+        return self._border_count + live
 
     @property
     def lazy_obstacles(self) -> bool:
@@ -538,31 +535,43 @@ class World:
         write_velocities(self._space, self._native, v)
 
     def _update_obstacle_gap(self) -> None:
-        """Lower ``min_obstacle_gap`` with exact nearest-point queries, only for the agents
-        whose clearance lower bound says they could beat it."""
-        grid = self._grid
-        cells = grid.world_to_cell(self._positions)
-        ix = np.clip(cells[:, 0], 0, grid.width - 1)
-        iy = np.clip(cells[:, 1], 0, grid.height - 1)
-        # Point-to-nearest-blocked-square >= centre clearance - (point offset + half diagonal).
-        clearance = grid.clearance[iy, ix]
-        lower = clearance - math.sqrt(2.0) * grid.resolution - self._radii
-        best = self._min_obstacle_gap
-        if self._lazy is not None:  # not every box is a shape: ask the grid's cells
-            self._min_obstacle_gap = grid_obstacle_gap(
-                grid, self._positions, self._radii, clearance, lower, best
-            )
-            return
-        xmin, xmax, ymin, ymax = grid.extent
-        reach_all = math.hypot(xmax - xmin, ymax - ymin) + 1.0
-        for k in np.flatnonzero(lower < best).tolist():
-            r = float(self._radii[k])
-            reach = (best + r) if math.isfinite(best) else reach_all
-            x, y = float(self._positions[k, 0]), float(self._positions[k, 1])
-            info = self._space.point_query_nearest((x, y), reach, _OBSTACLE_QUERY)
-            if info is not None:
-                best = min(best, float(info.distance) - r)
-        self._min_obstacle_gap = best
+        """Lower ``min_obstacle_gap`` (:func:`world.gaps.update_obstacle_gap`)."""
+        self._min_obstacle_gap = update_obstacle_gap(
+            self._grid, self._positions, self._radii, self._min_obstacle_gap,
+            None if self._lazy is not None else self._space, _OBSTACLE_QUERY,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------ obstacles
+    def replace_grid(self, grid: OccupancyGrid) -> None:
+        """Make the static obstacles those of ``grid`` (a map edit: same size, resolution and
+        origin, else ``ValueError``). The caller keeps new walls off the bodies
+        (:func:`world.gaps.spawn_refusal` tells a disc that overlaps a blocked cell)."""
+        old = self._grid
+        if (grid.width, grid.height, grid.resolution, grid.origin) != (
+            old.width, old.height, old.resolution, old.origin,
+        ):  # fmt: skip
+            raise ValueError(f"a map edit keeps the map's geometry: {grid!r} is not {old!r}")
+        self._set_obstacles(grid, rectangles(grid), self._lazy is not None)
+        self._grid = grid
+        if self._lazy is not None:
+            self._update_tiles()
+
+    def _set_obstacles(self, grid: OccupancyGrid, merged: NDArray[np.float64], lazy: bool) -> None:
+        if self._lazy is not None:
+            self._lazy.clear()
+        if self._map_shapes:
+            self._space.remove(*self._map_shapes)
+            self._map_shapes = []
+        if lazy:
+            tile_cells, period, margin = self._lazy_args
+            self._lazy = LazyObstacles(
+                grid, self._space, self._make_boxes, tile_cells=tile_cells, period=period,
+                margin=margin, slop=COLLISION_SLOP,
+            )  # fmt: skip
+        else:
+            self._map_shapes = self._make_boxes(merged)
+            if self._map_shapes:
+                self._space.add(*self._map_shapes)
 
     # ------------------------------------------------------------------ lazy obstacles
     def _make_boxes(self, boxes: NDArray[np.float64]) -> list[pymunk.Shape]:

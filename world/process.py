@@ -41,10 +41,11 @@ from numpy.typing import NDArray
 from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.grid import OccupancyGrid
 from swarm.results.record import AgentStatus, RunRecord
-from swarm.scenario.spec import AgentSpec, Scenario
+from swarm.scenario.spec import AgentSpec, MapChangeSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
+from world.edits import MapEditor
 from world.physics import World
 from world.record import build_record
 
@@ -71,6 +72,7 @@ class WorldConfig:
     mode: str = "lockstep"
     realtime_factor: float = 1.0
     schedule: tuple[AgentSpec, ...] = ()
+    map_changes: tuple[MapChangeSpec, ...] = ()
     controller: str = ""
     params: dict[str, float] = field(default_factory=dict)
     seed: int = 0
@@ -101,6 +103,7 @@ class WorldConfig:
             mode=w.mode,
             realtime_factor=w.realtime_factor,
             schedule=tuple(scenario.agents),
+            map_changes=tuple(scenario.map_changes),
             controller=scenario.controller.name,
             params=dict(scenario.controller.params),
             seed=seed,
@@ -130,6 +133,9 @@ class _Agent:
     planned: NDArray[np.float64] | None = None
     planned_length: float | None = None
     collisions: int = 0
+    replans: int = 0
+    planning_s: float = 0.0
+    waiting: bool = False  # running without a path, waiting for a map change
 
 
 class WorldProcess:
@@ -166,6 +172,8 @@ class WorldProcess:
         self._spawn = transport.serve(keys.spawn_key(w))
         self._map = transport.serve(keys.map_key(w))
         self._stats = transport.serve(keys.stats_key(w))
+        self._edit = transport.serve(keys.edit_key(w))
+        self.editor = MapEditor(self.world, list(config.map_changes))
         self._alive = transport.subscribe_liveliness(keys.alive_prefix(w), history=True)
         self._token = transport.declare_token(keys.world_alive_key(w))
         self._pending: list[tuple[m.SpawnRequest, IncomingQuery]] = []
@@ -208,6 +216,7 @@ class WorldProcess:
         self._read_control()
         self._serve_maps()
         self._serve_stats()
+        self._serve_edits()
         self._check_silence(now)
         self._pending.extend(self._read_spawns())
         if self.finished:
@@ -221,6 +230,8 @@ class WorldProcess:
                 if self._holding(now):
                     self._beat(now)
                     return True
+                for change in self.editor.due(self.time):
+                    self._announce_map(change)
                 self._apply_spawns()
                 self._broadcast(now)
                 self._phase = "collect"
@@ -260,6 +271,7 @@ class WorldProcess:
             a.answered = msg.tick
             a.last_wall = now
             a.velocity = msg.velocity
+            a.waiting = msg.status == "running" and msg.reason.startswith("no path")
             if msg.status == "arrived":
                 self._finish(a, "arrived", "arrived")
                 a.arrival_time = self.time
@@ -276,6 +288,8 @@ class WorldProcess:
                 self.drops.drop(exc, item.key)
                 continue
             if isinstance(msg, m.Plan) and msg.id in self.agents:
+                self.agents[msg.id].replans += int(msg.replan)
+                self.agents[msg.id].planning_s += msg.planning_s
                 self.agents[msg.id].planned = np.array(msg.waypoints)
                 self.agents[msg.id].planned_length = msg.length
                 self._relayed[msg.id] = item.payload
@@ -328,6 +342,20 @@ class WorldProcess:
     def _serve_maps(self) -> None:
         for q in self._map.drain():
             q.reply(self._map_bytes)
+
+    def _serve_edits(self) -> None:
+        """Live map edits (``swarm edit``): applied at once, or refused with the reason."""
+        for change in self.editor.serve(self._edit.drain(), self.time, self.drops):
+            self._announce_map(change)
+
+    def _announce_map(self, change: m.MapChange) -> None:
+        """Publish map version ``change.version`` (the diff, and the map for the queryable)."""
+        self._map_bytes = m.encode(m.MapData.from_grid(self.world.grid, change.version))
+        self.transport.publish(keys.map_changes_key(self.config.name), m.encode(change))
+        what = "replaced" if change.full else change.edit.describe()
+        print(f"world: map version {change.version} at t = {self.time:.2f} s: {what}",
+              file=sys.stderr)  # fmt: skip
+        self._event("map_changed", "", f"version {change.version}: {what}")
 
     def _serve_stats(self) -> None:
         for q in self._stats.drain():
@@ -563,7 +591,7 @@ class WorldProcess:
         if self.finished:
             return
         for a in self._running():  # still driving when the run ended, for whatever reason
-            a.status = "timeout"
+            a.status = "no_path" if a.waiting else "timeout"
             a.reason = reason
             a.end_time = self.time
         for _req, q in self._pending:

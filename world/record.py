@@ -34,6 +34,8 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
             planned_length=a.planned_length,
             collisions=p.world.agent_collisions(a.id) if a.id in p.world else 0,
             reason=a.reason,
+            replans=a.replans,
+            planning_s=a.planning_s,
         )
         if a.arrival_time is not None:
             o.time_to_goal = a.arrival_time - a.spawn_time
@@ -64,6 +66,9 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
             {"kind": kind, "t": t, "x": x, "y": y} for kind, t, x, y in p.world.contact_points
         ],
     }
+    if p.editor.log:
+        extra["map_changes"] = list(p.editor.log)
+        extra["map_version"] = p.editor.version
     if p.latencies:
         lat = np.array(p.latencies) * 1e3
         extra["latency_ms"] = {

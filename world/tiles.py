@@ -128,6 +128,16 @@ class LazyObstacles:
             self.shape_count += len(added)
         self.active = active
 
+    def clear(self) -> None:
+        """Take every active tile's boxes out of the space (the map is being replaced)."""
+        gone = [shape for shapes in self._tile_shapes.values() for shape in shapes]
+        if gone:
+            self._space.remove(*gone)
+        self._tile_shapes.clear()
+        self._shape_tile.clear()
+        self.active[:] = False
+        self.shape_count = 0
+
     def touch(self, shape: pymunk.Shape, change: int) -> None:
         """Count a begun (+1) or ended (-1) contact with ``shape``, so that a tile is never
         deactivated while something touches one of its boxes (other shapes: ignored)."""

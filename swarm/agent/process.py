@@ -173,6 +173,8 @@ class AgentProcess:
         self.ages: list[float] = []  # [s] age of the state each command was computed from
         self._state_sub = transport.subscribe(keys.state_key(w), capacity=4)
         self._events = transport.subscribe(keys.events_key(w), capacity=256)
+        self._changes = transport.subscribe(keys.map_changes_key(w), capacity=64)
+        self._keeper: Any = None  # swarm.agent.replan.PathKeeper, once planned
         self._world_alive = transport.subscribe_liveliness(keys.world_alive_key(w), history=True)
         self._phase = "spawn"
         self._started = clock()
@@ -335,19 +337,9 @@ class AgentProcess:
         if grid_msg is None:
             self._orphan(now, "no map")
             return
+        from swarm.agent.replan import MapFollower, PathKeeper
         from swarm.control.registry import DEFAULT_CONTROLLER, make_controller
-        from swarm.planning.thetastar import NoPathError, ThetaStar
 
-        grid = grid_msg.to_grid()
-        try:
-            path = ThetaStar(grid, c.radius).plan(self._start, c.goal)
-        except (NoPathError, ValueError) as exc:
-            self._send(self._last_tick, (0.0, 0.0), "no_path", f"no path: {exc}")
-            self._final(EXIT_NOT_ARRIVED, f"no path from {self._start} to {c.goal}: {exc}", now)
-            return
-        self.transport.publish(
-            keys.plan_key(c.world, c.id), m.encode(m.Plan(c.id, path.waypoints, path.length))
-        )
         name = c.controller or self._reply.controller or DEFAULT_CONTROLLER
         params = (
             dict(self._reply.params)
@@ -355,7 +347,26 @@ class AgentProcess:
             else {}
         )
         params.update(c.params)
-        self._controller = make_controller(name, path=path, grid=grid, params=params)
+
+        def publish(path: Any, seconds: float, replan: bool) -> None:
+            plan = m.Plan(c.id, path.waypoints, path.length, keeper.follower.version, seconds,
+                          replan)  # fmt: skip
+            self.transport.publish(keys.plan_key(c.world, c.id), m.encode(plan))
+
+        keeper = PathKeeper(
+            MapFollower(grid_msg.to_grid(), grid_msg.version, c.radius),
+            lambda path, grid: make_controller(name, path=path, grid=grid, params=params),
+            publish,
+            lambda: self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout),
+            c.goal,
+        )
+        error = keeper.first(self._start)
+        if error:
+            self._send(self._last_tick, (0.0, 0.0), "no_path", f"no path: {error}")
+            self._final(EXIT_NOT_ARRIVED, f"no path from {self._start} to {c.goal}: {error}", now)
+            return
+        self._keeper = keeper
+        self._controller = keeper.controller
         self._phase = "run"
         self._last_state_wall = now
         self._poll_run(now)
@@ -440,7 +451,26 @@ class AgentProcess:
         if flags & m.FLAG_PARKED and not flags & m.FLAG_ACTIVE:
             self._exit(EXIT_NOT_ARRIVED, "declared lost by the world (its body is parked)")
             return
+        if self._keeper is not None:
+            self._follow_map((float(latest.positions[k, 0]), float(latest.positions[k, 1])))
+            if self._keeper.waiting:
+                self._send(latest.tick, (0.0, 0.0), "running", self._keeper.waiting)
+                return
         self._drive(latest, k, now)
+
+    def _follow_map(self, position: tuple[float, float]) -> None:
+        """Take the world's map changes; replan when one cuts the path (swarm.agent.replan)."""
+        changes = []
+        for item in self._changes.drain():
+            try:
+                msg = m.decode(item.payload)
+            except m.MessageError as exc:
+                self.drops.drop(exc, item.key)
+                continue
+            if isinstance(msg, m.MapChange):
+                changes.append(msg)
+        self._keeper.follow(sorted(changes, key=lambda ch: ch.version), position)
+        self._controller = self._keeper.controller
 
     def _age(self, st: m.State) -> float:
         """How old ``st`` is now [s, simulated]: the world's wall stamp against ours (0 in

@@ -18,7 +18,7 @@ from importlib import import_module
 
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, InputError
 
-COMMANDS = ("run", "demo", "world", "agent", "router", "plan", "view", "bench")
+COMMANDS = ("run", "demo", "world", "agent", "router", "plan", "view", "edit", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -115,7 +115,8 @@ def load_record(out: Path) -> RunRecord:
             spawn_time=a.get("spawn_time"), end_time=a.get("end_time"),
             path_length=a.get("path_length") or 0.0,
             planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
-            reason=a.get("reason"),
+            reason=a.get("reason"), replans=a.get("replans", 0),
+            planning_s=a.get("planning_s", 0.0),
         )
         for a in rep["agents"]
     ]  # fmt: skip

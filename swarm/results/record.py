@@ -41,6 +41,8 @@ class AgentOutcome:
     planned_length: float | None = None  # Theta* length reported by the agent
     collisions: int = 0
     reason: str | None = None  # why it failed / was refused / was lost
+    replans: int = 0  # plans after the first (map changes that touched its path)
+    planning_s: float = 0.0  # [s, agent CPU] spent planning, first plan included
 
     @property
     def arrived(self) -> bool:

@@ -101,6 +101,8 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
                 "end_time": _finite(a.end_time),
                 "path_ratio": ratio,
                 "reason": a.reason,
+                "replans": int(a.replans),
+                "planning_s": float(a.planning_s),
             }
         )
     extra: dict[str, object] = {}

@@ -52,6 +52,7 @@ import numpy as np
 
 from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
+from swarm.scenario.changes import check_map_changes, parse_map_changes
 from swarm.scenario.groups import parse_group
 from swarm.scenario.reader import AgentDraft, TableReader, body, kind_of
 from swarm.scenario.spec import (
@@ -120,6 +121,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
     controller = _parse_controller(r, data)
     check_controller(controller, shown=r.shown)
     network = _parse_network(r, data)
+    map_changes = parse_map_changes(r, data)
 
     explicit = r.array_of_tables(data, "agents")
     groups = r.array_of_tables(data, "groups")
@@ -161,6 +163,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
         controller=controller,
         agents=tuple(agents),
         network=network,
+        map_changes=map_changes,
         origins=tuple(d.origin.split(" ")[0] for d in drafts),
         subdivide=subdivide,
     )
@@ -175,6 +178,7 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
     """
     grid = scenario.load_grid() if grid is None else grid
     shown = str(scenario.source)
+    check_map_changes(scenario.map_changes, grid, shown)
     origins = scenario.origins or tuple(f"agents[{i}]" for i in range(len(scenario.agents)))
     for radius in sorted({a.radius for a in scenario.agents}):
         inflated = grid.inflate(radius)
@@ -209,7 +213,7 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
             )
 
 
-_TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network")
+_TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network", "map_changes")
 _MAP_KEYS = ("file", "resolution", "subdivide")
 _WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor")
 _NETWORK_KEYS = ("delay_ms", "jitter_ms", "loss")

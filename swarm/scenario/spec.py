@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from swarm.core.edits import MapEdit
 from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
 
@@ -19,6 +20,7 @@ __all__ = [
     "DEFAULT_MAX_SPEED",
     "AgentSpec",
     "ControllerSpec",
+    "MapChangeSpec",
     "NetworkSpec",
     "Scenario",
     "WorldSpec",
@@ -45,6 +47,16 @@ class AgentSpec:
     max_speed: float = DEFAULT_MAX_SPEED
     spawn_at: float = 0.0
     fail_at: float | None = None
+
+
+@dataclass(frozen=True)
+class MapChangeSpec:
+    """``[[map_changes]]``: ``edit`` applied at simulated time ``at`` [s]; ``origin`` names the
+    table ("map_changes[0]") for messages."""
+
+    at: float
+    edit: MapEdit
+    origin: str = ""
 
 
 @dataclass(frozen=True)
@@ -91,6 +103,8 @@ class Scenario:
     network: NetworkSpec = NetworkSpec()
     origins: tuple[str, ...] = ()
     """Per agent, where it was defined ("agents[3]" or "groups[1]"), for error messages."""
+    map_changes: tuple[MapChangeSpec, ...] = ()
+    """``[[map_changes]]``, sorted by time (:mod:`swarm.scenario.changes`)."""
     subdivide: int = 1
     """``[map] subdivide = k`` (extension): every map cell is split into ``k x k`` cells of
     ``resolution / k`` [m] before use; the map's extent in metres is unchanged."""

@@ -8,7 +8,10 @@
                                           (:func:`state_wildcard`), which matches both
 ``swarm/<w>/cmd/<id>``                    agent -> world: :class:`~swarm.wire.messages.Command`
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
-``swarm/<w>/map``                         queryable: anything -> ``MapData``
+``swarm/<w>/map``                         queryable: anything -> ``MapData`` (current version)
+``swarm/<w>/map/changes``                 world -> all: ``MapChange`` (a diff per new version)
+``swarm/<w>/edit``                        queryable: ``EditRequest`` or ``MapData`` ->
+                                          ``EditReply`` (``swarm edit``)
 ``swarm/<w>/plan/<id>``                   agent -> world: ``Plan`` (for report and plot)
 ``swarm/<w>/paths/<id>``                  world -> observers: the ``Plan`` it accepted, relayed
                                           (agents' samples reach only the world in a peer
@@ -37,7 +40,9 @@ __all__ = [
     "cmd_key",
     "cmd_wildcard",
     "control_key",
+    "edit_key",
     "events_key",
+    "map_changes_key",
     "map_key",
     "plan_key",
     "plan_wildcard",
@@ -96,6 +101,16 @@ def spawn_key(world: str) -> str:
 def map_key(world: str) -> str:
     """The world's map queryable."""
     return f"swarm/{world}/map"
+
+
+def map_changes_key(world: str) -> str:
+    """The world's map changes (diffs with their version)."""
+    return f"swarm/{world}/map/changes"
+
+
+def edit_key(world: str) -> str:
+    """The world's edit queryable (``swarm edit``)."""
+    return f"swarm/{world}/edit"
 
 
 def plan_key(world: str, agent_id: str) -> str:

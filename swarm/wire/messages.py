@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Union
 
 import msgpack
 import numpy as np
@@ -35,8 +35,11 @@ __all__ = [
     "PROTOCOL_VERSION",
     "Command",
     "Control",
+    "EditReply",
+    "EditRequest",
     "Event",
     "EventKind",
+    "MapChange",
     "MapData",
     "Message",
     "MessageError",
@@ -57,11 +60,21 @@ FLAG_PARKED = 2  # body fixed where it stopped (arrived, lost, failed): an obsta
 
 AgentStatusWire = Literal["running", "arrived", "no_path", "gave_up"]
 EventKind = Literal[
-    "spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule", "ended"
+    "spawned",
+    "refused",
+    "arrived",
+    "collision",
+    "lost",
+    "failed",
+    "no_path",
+    "schedule",
+    "ended",
+    "map_changed",
 ]
 _EVENT_KINDS = frozenset(
-    ["spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule", "ended"]
-)
+    ["spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule", "ended",
+     "map_changed"]
+)  # fmt: skip
 _STATUSES = frozenset(["running", "arrived", "no_path", "gave_up"])
 
 
@@ -206,12 +219,17 @@ class MapData:
 
 @dataclass(frozen=True, eq=False)
 class Plan:
-    """An agent's Theta* path: ``waypoints`` (K, 2) [m, world frame], ``length`` [m]."""
+    """An agent's Theta* path: ``waypoints`` (K, 2) [m, world frame], ``length`` [m];
+    ``map_version`` of the map it was planned on, ``planning_s`` [s, CPU of the agent] the
+    planning took, ``replan`` = not the agent's first plan (a map change made it plan again)."""
 
     TAG: ClassVar[str] = "plan"
     id: str
     waypoints: NDArray[np.float64]
     length: float
+    map_version: int = 0
+    planning_s: float = 0.0
+    replan: bool = False
 
     def __post_init__(self) -> None:
         w = np.asarray(self.waypoints, dtype=np.float64)
@@ -221,8 +239,8 @@ class Plan:
 @dataclass(frozen=True)
 class Event:
     """Something the world saw at ``time`` [s, simulated] / ``tick``: ``kind`` (spawned,
-    refused, arrived, collision, lost, failed, no_path, schedule, ended), about ``agent``
-    (``""`` for none), with a free ``detail`` text. ``schedule`` events say ``detail`` =
+    refused, arrived, collision, lost, failed, no_path, schedule, ended, map_changed), about
+    ``agent`` (``""`` for none), with a free ``detail`` text. ``schedule`` events say ``detail`` =
     ``"spawn"`` or ``"fail"``: the launcher must start or kill ``agent`` now."""
 
     TAG: ClassVar[str] = "event"
@@ -256,7 +274,10 @@ class Stats:
     time: float
 
 
-Message = State | Command | SpawnRequest | SpawnReply | MapData | Plan | Event | Control | Stats
+Message = Union[
+    State, Command, SpawnRequest, SpawnReply, MapData, Plan, Event, Control, Stats,
+    "MapChange", "EditRequest", "EditReply",
+]  # fmt: skip
 _TYPES: dict[str, type[Any]] = {
     c.TAG: c
     for c in (State, Command, SpawnRequest, SpawnReply, MapData, Plan, Event, Control, Stats)
@@ -470,6 +491,9 @@ def _dec_plan(d: dict[str, Any], tag: str) -> Plan:
         id=_id(d, "id", tag),
         waypoints=_array(d, "waypoints", tag, len(raw) // 16, 2),
         length=_num(d, "length", tag),
+        map_version=_int(d, "map_version", tag) if "map_version" in d else 0,
+        planning_s=_num(d, "planning_s", tag) if "planning_s" in d else 0.0,
+        replan=bool(_need(d, "replan", bool, tag)) if "replan" in d else False,
     )
 
 
@@ -523,6 +547,13 @@ _DECODERS: dict[str, Any] = {
     "control": _dec_control,
     "stats": _dec_stats,
 }
+
+# The map-change messages live beside this module; they use its field readers.
+from swarm.wire import mapedit as _mapedit  # noqa: E402
+from swarm.wire.mapedit import EditReply, EditRequest, MapChange  # noqa: E402
+
+_TYPES.update({c.TAG: c for c in _mapedit.TYPES})
+_DECODERS.update(_mapedit.DECODERS)
 
 
 class DropCounter:
