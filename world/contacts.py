@@ -33,6 +33,8 @@ class ContactLog:
     def __init__(self) -> None:
         self.agent_agent = 0
         self.agent_obstacle = 0
+        self.agent_mover = 0  # an agent touched a non-cooperative mover (world.movers)
+        self.movers: set[str] = set()
         self.points: list[tuple[str, float, float, float]] = []  # (kind, t [s], x, y [m])
         self.per_agent: dict[str, int] = {}  # episodes per agent, removed agents kept
         self._touching_walls: dict[str, int] = {}  # obstacle shapes an agent touches now
@@ -47,15 +49,23 @@ class ContactLog:
         self._touching_walls.pop(agent_id, None)
 
     def agents_touched(self, a: str, b: str, arbiter: pymunk.Arbiter, t: float) -> None:
-        """Agents ``a`` and ``b`` began touching at simulated time ``t`` [s]."""
-        self.agent_agent += 1
+        """Bodies ``a`` and ``b`` began touching at simulated time ``t`` [s] (two agents, or an
+        agent and a mover; two movers touching is not an agents' contact and is not counted)."""
+        kind = "agent_mover" if a in self.movers or b in self.movers else "agent_agent"
+        if a in self.movers and b in self.movers:
+            return
+        if kind == "agent_mover":
+            self.agent_mover += 1
+        else:
+            self.agent_agent += 1
         self.per_agent[a] += 1
         self.per_agent[b] += 1
-        self.points.append(("agent_agent", t, *contact_point(arbiter)))
+        self.points.append((kind, t, *contact_point(arbiter)))
 
     def wall_touched(self, agent: str, arbiter: pymunk.Arbiter, t: float) -> None:
-        """``agent`` began touching one obstacle shape; a new episode if it touched none."""
-        if self._touching_walls[agent] == 0:
+        """``agent`` began touching one obstacle shape; a new episode if it touched none (a
+        mover's walls are its script's business, not counted)."""
+        if self._touching_walls[agent] == 0 and agent not in self.movers:
             self.agent_obstacle += 1
             self.per_agent[agent] += 1
             self.points.append(("agent_obstacle", t, *contact_point(arbiter)))

@@ -308,14 +308,20 @@ class World:
 
     @property
     def collisions(self) -> dict[str, int]:
-        """Contact episodes so far: ``{"agent_agent": int, "agent_obstacle": int}``."""
+        """Contact episodes so far: ``{"agent_agent", "agent_obstacle", "agent_mover"}``."""
         c = self._contacts
-        return {"agent_agent": c.agent_agent, "agent_obstacle": c.agent_obstacle}
+        return {"agent_agent": c.agent_agent, "agent_obstacle": c.agent_obstacle,
+                "agent_mover": c.agent_mover}  # fmt: skip
+
+    def mark_mover(self, body_id: str) -> None:
+        """Body ``body_id`` is a non-cooperative mover: its contacts with agents count as
+        ``agent_mover``, its wall contacts not at all (:mod:`world.movers`)."""
+        self._contacts.movers.add(body_id)
 
     @property
     def contact_points(self) -> list[tuple[str, float, float, float]]:
-        """Where each counted contact episode began: ``(kind, time [s], x, y)`` rows, kind
-        ``"agent_agent"`` or ``"agent_obstacle"``, position [m, world frame] of the contact."""
+        """Where each counted contact episode began: ``(kind, time [s], x, y)`` rows (kind
+        ``"agent_agent"``, ``"agent_obstacle"`` or ``"agent_mover"``; [m, world frame])."""
         return list(self._contacts.points)
 
     def agent_collisions(self, agent_id: str) -> int:

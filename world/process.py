@@ -41,11 +41,12 @@ from numpy.typing import NDArray
 from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.grid import OccupancyGrid
 from swarm.results.record import AgentStatus, RunRecord
-from swarm.scenario.spec import AgentSpec, MapChangeSpec, Scenario
+from swarm.scenario.spec import AgentSpec, MapChangeSpec, MoverSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
 from world.edits import MapEditor
+from world.movers import Movers
 from world.physics import World
 from world.record import build_record
 
@@ -73,6 +74,7 @@ class WorldConfig:
     realtime_factor: float = 1.0
     schedule: tuple[AgentSpec, ...] = ()
     map_changes: tuple[MapChangeSpec, ...] = ()
+    movers: tuple[MoverSpec, ...] = ()
     controller: str = ""
     params: dict[str, float] = field(default_factory=dict)
     seed: int = 0
@@ -104,6 +106,7 @@ class WorldConfig:
             realtime_factor=w.realtime_factor,
             schedule=tuple(scenario.agents),
             map_changes=tuple(scenario.map_changes),
+            movers=tuple(scenario.movers),
             controller=scenario.controller.name,
             params=dict(scenario.controller.params),
             seed=seed,
@@ -174,6 +177,7 @@ class WorldProcess:
         self._stats = transport.serve(keys.stats_key(w))
         self._edit = transport.serve(keys.edit_key(w))
         self.editor = MapEditor(self.world, list(config.map_changes))
+        self.movers = Movers(config.movers)
         self._alive = transport.subscribe_liveliness(keys.alive_prefix(w), history=True)
         self._token = transport.declare_token(keys.world_alive_key(w))
         self._pending: list[tuple[m.SpawnRequest, IncomingQuery]] = []
@@ -232,6 +236,8 @@ class WorldProcess:
                     return True
                 for change in self.editor.due(self.time):
                     self._announce_map(change)
+                for mover in self.movers.spawn_due(self.world, self.time):
+                    self._event("spawned", mover, "mover (non-cooperative)")
                 self._apply_spawns()
                 self._broadcast(now)
                 self._phase = "collect"
@@ -524,6 +530,8 @@ class WorldProcess:
                 flags[k] |= m.FLAG_ACTIVE
             if self.world.is_parked(agent_id):
                 flags[k] |= m.FLAG_PARKED
+            if agent_id in self.movers.ids:
+                flags[k] |= m.FLAG_MOVER
         msg = m.State(self.tick, st.time, st.ids, st.positions, st.velocities, st.radii, flags,
                       stamp=time.time())  # fmt: skip
         self._last_state = m.encode(msg)
@@ -557,8 +565,10 @@ class WorldProcess:
             )
             ids.append(a.id)
             vel.append(a.velocity if fresh else (0.0, 0.0))
-        if ids:
-            self.world.set_commands(ids, np.array(vel, dtype=np.float64).reshape(-1, 2))
+        mover_ids, mover_vel = self.movers.commands(self.world, 1.0 / cfg.rate)
+        if ids or mover_ids:
+            v = np.concatenate([np.array(vel, dtype=np.float64).reshape(-1, 2), mover_vel])
+            self.world.set_commands(ids + mover_ids, v)
         before = {
             a.id: self.world.agent_collisions(a.id)
             for a in self.agents.values()

@@ -66,6 +66,8 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
             {"kind": kind, "t": t, "x": x, "y": y} for kind, t, x, y in p.world.contact_points
         ],
     }
+    if p.movers.ids:
+        extra["movers"] = sorted(p.movers.ids)
     if p.editor.log:
         extra["map_changes"] = list(p.editor.log)
         extra["map_version"] = p.editor.version
@@ -87,6 +89,7 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
         agents=outcomes,
         collisions_agent_agent=int(col["agent_agent"]),
         collisions_agent_obstacle=int(col["agent_obstacle"]),
+        collisions_agent_mover=int(col["agent_mover"]),
         min_separation=p.world.min_separation,
         trajectories=rows,
         agent_ids=ids,

@@ -175,6 +175,7 @@ class AgentProcess:
         self._events = transport.subscribe(keys.events_key(w), capacity=256)
         self._changes = transport.subscribe(keys.map_changes_key(w), capacity=64)
         self._keeper: Any = None  # swarm.agent.replan.PathKeeper, once planned
+        self._movers: set[str] = set()  # ids of non-cooperative bodies (people) seen
         self._world_alive = transport.subscribe_liveliness(keys.world_alive_key(w), history=True)
         self._phase = "spawn"
         self._started = clock()
@@ -500,6 +501,8 @@ class AgentProcess:
         age = self._age(latest)
         t_now = latest.time + age  # the agent's estimate of the world's time now
         self.ages.append(age)
+        self._movers.update(pid for i, pid in enumerate(latest.ids)
+                            if latest.flags[i] & m.FLAG_MOVER)  # fmt: skip
         for i, pid in enumerate(latest.ids):
             if i != k:
                 self._peers[pid] = _Peer(pos[i], latest.velocities[i], float(latest.radii[i]),
@@ -526,6 +529,8 @@ class AgentProcess:
         # (swarm.control.neighbours). Without compensation the agent is blind to the age of its
         # data (ages 0), so a controller that extrapolates by age does not compensate either.
         shown_ages = pages if c.compensation else np.zeros(len(ids))
+        if ids and self._movers:
+            prad = self._mover_radii(me, ids, ppos, pvel, prad, pages)
         peers = Neighbours(tuple(ids), ppos, pvel, prad, shown_ages)
         if age > c.stop_age:
             v = np.zeros(2)  # too old to act on: stop and wait for fresh data
@@ -539,6 +544,22 @@ class AgentProcess:
             self._sent.pop(0)
         self._send(latest.tick, (float(v[0]), float(v[1])), "running")
         self.ticks_answered += 1
+
+    def _mover_radii(self, me: Any, ids: list[str], ppos: Any, pvel: Any, prad: Any,
+                     pages: Any) -> Any:  # fmt: skip
+        """People yield to no one: their radii as the controller must see them
+        (:mod:`swarm.control.movers`)."""
+        from swarm.control.movers import noncooperative_radii
+
+        params = getattr(self._controller, "params", None)
+        rate = self._reply.rate if self._reply is not None else 20.0
+        return noncooperative_radii(
+            np.asarray(me.position), me.radius, ppos, pvel, prad,
+            np.array([i in self._movers for i in ids]),
+            accel=float(getattr(params, "brake_accel", 2.0)),
+            period=1.0 / rate + pages,
+            margin=float(getattr(params, "safety_margin", 0.05)),
+        )  # fmt: skip
 
     def _send(self, tick: int, v: tuple[float, float], status: str, reason: str = "") -> None:
         c = self.config

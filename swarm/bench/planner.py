@@ -12,6 +12,13 @@ gets the same start and goal *cells* (the free cell whose top-left corner is the
 lengths are therefore between cell centres and only roughly comparable (they are reported as a
 sanity check). It is slow, hence the smaller query count.
 
+Replanning (the cost of a map change that cuts a path): for each query, the cell two thirds
+along the path is blocked; an agent a third along it then applies the edit to its
+copy of the map, finds that the change cuts its corridor, and plans again from where it is (a
+new planner on the edited map: what an agent does). ``replan ms`` is that whole step;
+``inflate ms`` is what the inflation for a disc robot of radius 0.5 m adds on top (one distance
+transform of the edited map).
+
 The first-call cost is measured in a fresh interpreter (warm numba cache): importing the planner,
 loading the map and planning one query.
 """
@@ -137,6 +144,54 @@ def _baseline(
     return times, lengths, "cell-centred grid, same start/goal cells"
 
 
+def _replans(grid: Any, points: list[Any], paths: list[Any]) -> dict[str, Any]:
+    """Replanning after a map change that cuts each path (module docstring)."""
+    from swarm.core.edits import MapEdit, apply_edit
+    from swarm.planning.replan import corridor_touched, remaining_path
+    from swarm.planning.thetastar import NoPathError, ThetaStar
+
+    times, inflate, cut, failed = [], [], 0, 0
+    for (_s, g), path in zip(points, paths, strict=True):
+        w = np.asarray(path.waypoints)
+        seg = np.hypot(*np.diff(w, axis=0).T)
+        if len(w) < 2 or seg.sum() < 6 * grid.resolution:
+            continue
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+
+        def at(frac: float, w: Any = w, cum: Any = cum) -> Any:
+            return np.array([np.interp(frac * cum[-1], cum, w[:, k]) for k in (0, 1)])
+
+        pos = at(1 / 3)
+        x0, y0 = grid.corner_to_world(grid.world_to_cell(at(2 / 3)))
+        res = grid.resolution
+        edit = MapEdit(add=((float(x0), float(y0), float(x0) + res, float(y0) + res),))
+        if not grid.contains(np.array([[x0, y0], [x0 + res, y0 + res]])).all():
+            continue
+        t0 = time.perf_counter()
+        edited = apply_edit(grid, edit)
+        touched = corridor_touched(remaining_path(w, pos), edit.add, 0.5)
+        try:
+            ThetaStar(edited).plan((float(pos[0]), float(pos[1])), g)
+        except (NoPathError, ValueError):
+            failed += 1
+        times.append(time.perf_counter() - t0)
+        cut += int(touched)
+        fresh = apply_edit(grid, edit)  # a new grid object: nothing cached
+        t0 = time.perf_counter()
+        fresh.inflate(0.5)
+        inflate.append(time.perf_counter() - t0)
+    if not times:
+        return {}
+    return {
+        "replan_median_ms": 1e3 * statistics.median(times),
+        "replan_max_ms": 1e3 * max(times),
+        "inflate_median_ms": 1e3 * statistics.median(inflate),
+        "replans": len(times),
+        "replans_cut": cut,
+        "replans_no_path": failed,
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark, print the table, write the JSON."""
     from rich.console import Console
@@ -176,12 +231,13 @@ def run(args: argparse.Namespace) -> int:
             planner = ThetaStar(grid)
             setup = time.perf_counter() - t0
             planner.plan(*points[-1])  # warm-up
-            ours, ratios = [], []
+            ours, ratios, paths = [], [], []
             for (s, g), ref in zip(points, refs, strict=True):
                 t0 = time.perf_counter()
                 path = planner.plan(s, g)
                 ours.append(time.perf_counter() - t0)
                 ratios.append(path.length / ref)
+                paths.append(path)
             entry: dict[str, Any] = {
                 "size": [grid.width, grid.height],
                 "scen_indices": idx.tolist(),
@@ -192,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
                 "length_ratio_mean": statistics.fmean(ratios),
                 "length_ratio_max": max(ratios),
                 "length_ratio_min": min(ratios),
+                **_replans(grid, points, paths),
             }
             if args.baseline_queries > 0:
                 nb = min(args.baseline_queries, len(queries))
@@ -235,6 +292,8 @@ def run(args: argparse.Namespace) -> int:
         "ours ms (same q.)",
         "speed-up",
         "baseline len ratio",
+        "replan ms",
+        "+ inflate ms",
     ):
         table.add_column(col, justify="right")
     for name, e in results["maps"].items():
@@ -251,6 +310,8 @@ def run(args: argparse.Namespace) -> int:
             else "-",
             f"{e['speedup_same_queries']:.0f}x" if "speedup_same_queries" in e else "-",
             f"{min(bl):.3f}..{max(bl):.3f}" if bl else "-",
+            f"{e['replan_median_ms']:.1f}" if "replan_median_ms" in e else "-",
+            f"{e['inflate_median_ms']:.1f}" if "inflate_median_ms" in e else "-",
         )
     console = Console(width=None if sys.stdout.isatty() else 160)
     console.print(table)

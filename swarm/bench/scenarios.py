@@ -204,6 +204,7 @@ def run_metrics(record: Any, deadlock_time: float) -> dict[str, Any]:
         "total": len(expected),
         "agent_agent": rep["collisions"]["agent_agent"],
         "agent_obstacle": rep["collisions"]["agent_obstacle"],
+        "agent_mover": rep["collisions"].get("agent_mover", 0),
         "min_separation": rep["min_separation"],
         "makespan": rep["makespan"],
         "mean_time_to_goal": rep["mean_time_to_goal"],
@@ -217,6 +218,7 @@ def run_metrics(record: Any, deadlock_time: float) -> dict[str, Any]:
             sum(1 for a in expected if a["arrived"]) == len(expected)
             and rep["collisions"]["agent_agent"] == 0
             and rep["collisions"]["agent_obstacle"] == 0
+            and rep["collisions"].get("agent_mover", 0) == 0
         ),
     }
 
@@ -384,6 +386,7 @@ def summarise(
                 "total": sum(r["total"] for r in rs),
                 "agent_agent": sum(r["agent_agent"] for r in rs),
                 "agent_obstacle": sum(r["agent_obstacle"] for r in rs),
+                "agent_mover": sum(r.get("agent_mover", 0) for r in rs),
                 "min_separation": min(seps) if seps else None,
                 "makespan": _mean([r["makespan"] for r in complete]),
                 "makespan_max": max((r["makespan"] for r in complete), default=None),
@@ -414,8 +417,10 @@ _HEAD = ["scenario", "controller", "ok runs", "arrived", "agent-agent", "agent-o
 def _cells(r: Mapping[str, Any]) -> list[str]:
     return [
         r["scenario"], r["controller"], f"{r['success']}/{r['runs']}",
-        f"{r['arrived']}/{r['total']}", str(r["agent_agent"]), str(r["agent_obstacle"]),
-        _f(r["min_separation"], 3), _f(r["makespan"]), _f(r["mean_time_to_goal"]),
+        f"{r['arrived']}/{r['total']}",
+        str(r["agent_agent"]) + (f" +{r['agent_mover']} mover" if r.get("agent_mover") else ""),
+        str(r["agent_obstacle"]), _f(r["min_separation"], 3), _f(r["makespan"]),
+        _f(r["mean_time_to_goal"]),
         _f(r["path_ratio"], 3), str(r["deadlocks"]), _f(r["ratio"], 3),
     ]  # fmt: skip
 

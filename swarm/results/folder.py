@@ -140,6 +140,7 @@ def load_record(out: Path) -> RunRecord:
         wall_time=rep["wall_time"], agents=agents,
         collisions_agent_agent=col.get("agent_agent", 0),
         collisions_agent_obstacle=col.get("agent_obstacle", 0),
+        collisions_agent_mover=col.get("agent_mover", 0),
         min_separation=rep["min_separation"] if rep["min_separation"] is not None else np.inf,
         trajectories=np.array(rows) if rows else np.zeros((0, 6)), agent_ids=ids,
         planned_paths=paths, extra=extra, complete=bool(rep.get("complete", True)),

@@ -69,6 +69,7 @@ class RunRecord:
     agents: list[AgentOutcome] = field(default_factory=list)
     collisions_agent_agent: int = 0
     collisions_agent_obstacle: int = 0
+    collisions_agent_mover: int = 0  # contacts with non-cooperative movers (people)
     min_separation: float = float("inf")
     trajectories: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 6)))
     agent_ids: list[str] = field(default_factory=list)

@@ -30,7 +30,11 @@ REPORT_FILE = "report.json"
 def _success(record: RunRecord) -> bool:
     """Every agent that was not made to fail arrived, and there was no collision of any kind."""
     everyone = all(a.arrived for a in record.agents if a.status != "failed")
-    clean = record.collisions_agent_agent == 0 and record.collisions_agent_obstacle == 0
+    clean = (
+        record.collisions_agent_agent == 0
+        and record.collisions_agent_obstacle == 0
+        and record.collisions_agent_mover == 0
+    )
     return everyone and clean
 
 
@@ -124,6 +128,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
         "collisions": {
             "agent_agent": int(record.collisions_agent_agent),
             "agent_obstacle": int(record.collisions_agent_obstacle),
+            "agent_mover": int(record.collisions_agent_mover),
         },
         "min_separation": _finite(record.min_separation),
         "makespan": max(finishes) if finishes else None,
@@ -200,7 +205,9 @@ def summary_table(record: RunRecord | Mapping[str, Any]) -> Table:
     coll = rep.get("collisions") or {}
     caption = (
         f"collisions agent-agent {coll.get('agent_agent', 0)}, "
-        f"agent-obstacle {coll.get('agent_obstacle', 0)} · "
+        f"agent-obstacle {coll.get('agent_obstacle', 0)}"
+        + (f", agent-mover {coll['agent_mover']}" if coll.get("agent_mover") else "")
+        + " · "
         f"min separation {_fmt(rep.get('min_separation'), ' m', 3)} · "
         f"makespan {_fmt(rep.get('makespan'), ' s', 1)} · "
         f"sim {_fmt(rep.get('sim_time'), ' s', 1)}, wall {_fmt(rep.get('wall_time'), ' s', 1)}"

@@ -54,6 +54,7 @@ from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
 from swarm.scenario.changes import check_map_changes, parse_map_changes
 from swarm.scenario.groups import parse_group
+from swarm.scenario.movers import check_movers, parse_movers
 from swarm.scenario.reader import AgentDraft, TableReader, body, kind_of
 from swarm.scenario.spec import (
     CLOCK_MODES,
@@ -154,6 +155,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
             )
         )
     _check_overlaps(r, agents, drafts)
+    movers = parse_movers(r, data, set(where))
     return Scenario(
         name=name,
         source=source.resolve(),
@@ -164,6 +166,7 @@ def parse_scenario(data: Mapping[str, Any], source: Path, *, shown: str | None =
         agents=tuple(agents),
         network=network,
         map_changes=map_changes,
+        movers=movers,
         origins=tuple(d.origin.split(" ")[0] for d in drafts),
         subdivide=subdivide,
     )
@@ -179,6 +182,7 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
     grid = scenario.load_grid() if grid is None else grid
     shown = str(scenario.source)
     check_map_changes(scenario.map_changes, grid, shown)
+    check_movers(scenario.movers, grid, shown)
     origins = scenario.origins or tuple(f"agents[{i}]" for i in range(len(scenario.agents)))
     for radius in sorted({a.radius for a in scenario.agents}):
         inflated = grid.inflate(radius)
@@ -213,7 +217,8 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
             )
 
 
-_TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network", "map_changes")
+_TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network", "map_changes",
+             "movers")  # fmt: skip
 _MAP_KEYS = ("file", "resolution", "subdivide")
 _WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor")
 _NETWORK_KEYS = ("delay_ms", "jitter_ms", "loss")

@@ -21,6 +21,7 @@ __all__ = [
     "AgentSpec",
     "ControllerSpec",
     "MapChangeSpec",
+    "MoverSpec",
     "NetworkSpec",
     "Scenario",
     "WorldSpec",
@@ -56,6 +57,21 @@ class MapChangeSpec:
 
     at: float
     edit: MapEdit
+    origin: str = ""
+
+
+@dataclass(frozen=True)
+class MoverSpec:
+    """``[[movers]]``: a non-cooperative body (a person) that follows ``path`` (points [m]) at
+    ``speed`` [m/s] from ``spawn_at`` [s, simulated], back and forth when ``loop``, else it stops
+    at the end; ``origin`` names the table."""
+
+    id: str
+    path: tuple[tuple[float, float], ...]
+    radius: float = 0.3
+    speed: float = 1.0
+    loop: bool = False
+    spawn_at: float = 0.0
     origin: str = ""
 
 
@@ -105,6 +121,8 @@ class Scenario:
     """Per agent, where it was defined ("agents[3]" or "groups[1]"), for error messages."""
     map_changes: tuple[MapChangeSpec, ...] = ()
     """``[[map_changes]]``, sorted by time (:mod:`swarm.scenario.changes`)."""
+    movers: tuple[MoverSpec, ...] = ()
+    """``[[movers]]``: people and other non-cooperative bodies (:mod:`swarm.scenario.movers`)."""
     subdivide: int = 1
     """``[map] subdivide = k`` (extension): every map cell is split into ``k x k`` cells of
     ``resolution / k`` [m] before use; the map's extent in metres is unchanged."""

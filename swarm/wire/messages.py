@@ -57,6 +57,7 @@ MAX_MESSAGE_BYTES = 8 * 1024 * 1024  # a 2000 x 2000 map packs to 0.5 MB; states
 
 FLAG_ACTIVE = 1  # body driven by a live agent
 FLAG_PARKED = 2  # body fixed where it stopped (arrived, lost, failed): an obstacle
+FLAG_MOVER = 4  # a non-cooperative mover (a person): it follows its script and yields to no one
 
 AgentStatusWire = Literal["running", "arrived", "no_path", "gave_up"]
 EventKind = Literal[
