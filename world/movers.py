@@ -69,7 +69,7 @@ class Movers:
             path, speed = w.spec.path, w.spec.speed
             tx, ty = path[w.target]
             # The next point is reached when the body would pass it within the horizon.
-            while math.hypot(tx - p[0], ty - p[1]) <= max(speed * horizon, 1e-3):
+            while math.hypot(tx - p[0], ty - p[1]) <= max(speed * horizon, 0.02):
                 nxt = w.target + w.step
                 if not 0 <= nxt < len(path):
                     if not w.spec.loop:
@@ -83,6 +83,8 @@ class Movers:
                 world.park(mover_id)
                 continue
             d = math.hypot(tx - p[0], ty - p[1])
+            if not w.spec.loop and w.target == len(path) - 1:  # slow down to stop at the end
+                speed = min(speed, math.sqrt(2.0 * 0.8 * world.max_accel * d))
             ids.append(mover_id)
             vel.append(((tx - p[0]) / d * speed, (ty - p[1]) / d * speed))
         return ids, np.array(vel, dtype=np.float64).reshape(-1, 2)

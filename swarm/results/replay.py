@@ -81,6 +81,7 @@ def replay_data(
     radii = dict(radii_raw) if isinstance(radii_raw, Mapping) else {}
     goals = _points(extra, "goals")
     outcomes = {o.id: o for o in record.agents}
+    movers = set(extra.get("movers") or ())  # type: ignore[call-overload]
     agents: list[dict[str, object]] = []
     by_agent = traj[np.lexsort((traj[:, 0], traj[:, 1]))]  # by agent, then time
     cuts = np.searchsorted(by_agent[:, 1], np.arange(len(ids) + 1) - 0.5)
@@ -104,7 +105,8 @@ def replay_data(
             d = np.diff(q, axis=0, prepend=np.zeros((1, 2), dtype=np.int64))
             entry.update(first=first, x=d[:, 0].tolist(), y=d[:, 1].tolist())
         o = outcomes.get(agent_id)
-        status: list[list[object]] = [[round(o.spawn_time or 0.0, 3) if o else 0.0, "running"]]
+        first_status = "mover" if agent_id in movers else "running"
+        status: list[list[object]] = [[round(o.spawn_time or 0.0, 3) if o else 0.0, first_status]]
         if o is not None and o.status != "running" and o.end_time is not None:
             status.append([round(o.end_time, 3), o.status])
         elif o is not None and o.status != "running":  # no end time known: from the end

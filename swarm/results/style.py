@@ -16,6 +16,7 @@ STATUS_COLOURS: dict[str, str] = {
     "no_path": "#9467bd",  # purple
     "timeout": "#7f7f7f",  # grey: still driving when the run ended
     "refused": "#8c564b",  # brown: the world refused its spawn
+    "mover": "#e377c2",  # pink: a person or other non-cooperative mover (scripted)
     "parked": "#adb5bd",  # light grey: a parked body whose status the live view never heard
 }
 """Status -> colour (``#rrggbb``)."""

@@ -92,7 +92,9 @@ class LiveModel:
             self.bodies[agent_id] = Body(tick, float(msg.time), float(p[0]), float(p[1]),
                                          float(v[0]), float(v[1]), float(msg.radii[k]),
                                          int(msg.flags[k]), float(msg.stamp), now)  # fmt: skip
-            if agent_id not in self.status:
+            if msg.flags[k] & m.FLAG_MOVER:
+                self.status[agent_id] = "mover"
+            elif agent_id not in self.status:
                 self.status[agent_id] = "running" if msg.flags[k] & m.FLAG_ACTIVE else "parked"
         if tick > self.tick:
             self.tick = tick
