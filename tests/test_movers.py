@@ -67,7 +67,7 @@ def test_the_world_walks_a_mover_back_and_forth_and_counts_agent_mover_contacts(
     xs = []
     for _ in range(20 * 40):  # 40 s at 20 Hz
         ids, vel = movers.commands(w, 0.05)
-        w.set_commands(ids + ["a"], np.vstack([vel, [[0.0, 0.0]]]))
+        w.set_commands([*ids, "a"], np.vstack([vel, [[0.0, 0.0]]]))
         w.step(5)
         xs.append(float(w.state().positions[0, 0]))
     assert max(xs) > 15.5 and xs[-1] < 15.0  # reached the far end and turned back
