@@ -268,15 +268,16 @@ def test_bad_spawn_requests_are_refused_with_the_reason(
                         "--controller", "flow")  # fmt: skip
     first = _agent(procs, endpoint, "gate", "a1", "2,2", "3,2")
     assert first.wait(TIMEOUT) == 0, first.stderr.read() if first.stderr else ""
-    cases = {
-        "outside": (("a2", "40,40", "3,3"), "outside the map"),
-        "obstacle": (("a3", "8.35,3.75", "3,3"), "overlaps an obstacle"),
-        "overlap": (("a4", "3.1,2", "3,6"), "overlaps agent 'a1'"),
-        "duplicate": (("a1", "2,6", "3,6"), "'a1'"),
+    cases = {  # bad input (start or goal off the map or in a wall) exits 2, as swarm plan does
+        "outside": (("a2", "40,40", "3,3"), 2, "start (40, 40) is outside the map"),
+        "obstacle": (("a3", "8.35,3.75", "3,3"), 2, "start (8.35, 3.75) is inside an obstacle"),
+        "goal outside": (("a7", "3,6", "3,60"), 2, "goal (3, 60) is outside the map"),
+        "overlap": (("a4", "3.1,2", "3,6"), 3, "overlaps agent 'a1'"),
+        "duplicate": (("a1", "2,6", "3,6"), 3, "'a1'"),
     }
-    for what, ((aid, start, goal), reason) in cases.items():
+    for what, ((aid, start, goal), code, reason) in cases.items():
         p = _agent(procs, endpoint, "gate", aid, start, goal)
-        assert p.wait(TIMEOUT) == 3, what
+        assert p.wait(TIMEOUT) == code, what
         err = p.stderr.read() if p.stderr else ""
         assert "spawn refused" in err and reason in err, (what, err)
     second = _agent(procs, endpoint, "gate", "a5", "2,6", "3,6")

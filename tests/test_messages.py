@@ -117,7 +117,7 @@ def test_state_with_nan_or_wrong_length_rejected() -> None:
         m.decode(msgpack.packb(missing, use_bin_type=True))
 
 
-def test_drop_counter_counts_per_reason(capsys: pytest.CaptureFixture[str]) -> None:
+def test_drop_counter_counts_per_reason(caplog: pytest.LogCaptureFixture) -> None:
     c = m.DropCounter("t")
     for data in (b"", b"", _raw(v=9)):
         try:
@@ -125,7 +125,8 @@ def test_drop_counter_counts_per_reason(capsys: pytest.CaptureFixture[str]) -> N
         except m.MessageError as exc:
             c.drop(exc, "k")
     assert c.counts == {"malformed": 2, "version": 1}
-    assert capsys.readouterr().err.count("dropped") == 2  # logged once per reason
+    dropped = [r for r in caplog.records if "dropped" in r.getMessage()]
+    assert len(dropped) == 2 and all(r.levelname == "WARNING" for r in dropped)  # once a reason
 
 
 def test_keys_are_namespaced() -> None:

@@ -54,7 +54,7 @@ def test_agent_injected_into_running_world(tmp_path: Path, procs: Procs, port: i
     assert agent.wait(TIMEOUT) == 0, agent.stderr.read() if agent.stderr else ""
     refused = procs.swarm("agent", "--id", "bad", "--start", "0.1,0.1", "--goal", "6,4",
                           "--name", "inj", "--connect", ep)  # fmt: skip
-    assert refused.wait(TIMEOUT) == 3
+    assert refused.wait(TIMEOUT) == 2  # a start in the wall around the map: bad input
     assert "refused" in (refused.stderr.read() if refused.stderr else "")
     os.kill(world.pid, signal.SIGTERM)  # a world without a scenario serves until stopped
     assert world.wait(TIMEOUT) == 0

@@ -28,8 +28,8 @@ the agent exits 3 when it sees that.
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.grid import OccupancyGrid
+from swarm.planning.reach import Reachability
 from swarm.results.record import AgentStatus, RunRecord
 from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
@@ -52,6 +53,8 @@ if TYPE_CHECKING:
     from swarm.results.stream import RunStream
 
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
+
+log = logging.getLogger(__name__)
 
 _EPS = 1e-9
 _RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
@@ -152,6 +155,7 @@ class WorldProcess:
         self.transport = transport
         self.clock = clock
         self.world = World(config.grid, dt=config.dt, max_agents=config.max_agents)
+        self._reach = Reachability(config.grid)  # start and goal checked before a body is made
         w = config.name
         self.tick = 0
         self.finished = False
@@ -409,15 +413,16 @@ class WorldProcess:
             return True
         return False
 
-    def _note_missing(self, agent_id: str) -> None:
-        """A scheduled agent never asked for a body: record it as lost (once)."""
+    def _note_missing(self, agent_id: str, status: AgentStatus = "lost",
+                      why: str = "its process never asked for a body") -> None:  # fmt: skip
+        """A scheduled agent never got a body (it never asked, or was refused): its outcome."""
         spec = self._schedule[agent_id]
         req = m.SpawnRequest(agent_id, spec.start, spec.goal, spec.radius, spec.max_speed, "")
-        a = _Agent(agent_id, req, self.tick, self.time, status="lost")
-        a.reason = "its process never asked for a body"
+        a = _Agent(agent_id, req, self.tick, self.time, status=status)
+        a.reason = why
         a.end_time = self.time
         self.agents[agent_id] = a
-        self._event("lost", agent_id, a.reason)
+        self._event("lost" if status == "lost" else status, agent_id, a.reason)
 
     def _announce(self, agent_id: str, what: str, now: float) -> None:
         key = f"{what}:{agent_id}"
@@ -452,13 +457,20 @@ class WorldProcess:
                 keep.append((req, q))  # early: answered when it is due
                 continue
             reason = self.world.check_spawn(req.id, req.start, req.radius, req.max_speed)
+            # start and goal as the planner sees them, before any body is made (bad input: exit 2)
+            bad = None if req.id in self.world else self._reach.refusal(req.start, req.goal,
+                                                                        req.radius)  # fmt: skip
+            reason = bad.reason if bad is not None else reason
             if reason is None and req.id in self.agents:
                 reason = f"agent id {req.id!r} was already used in this run"
-            if reason is None and not all(math.isfinite(v) for v in req.goal):
-                reason = "goal must be finite"
             if reason is not None:
-                q.reply(m.encode(m.SpawnReply(req.id, False, reason)))
+                wrong = bool(bad and bad.bad_input)
+                q.reply(m.encode(m.SpawnReply(req.id, False, reason, bad_input=wrong)))
                 self._event("refused", req.id, reason)
+                log.warning("refused agent %s (pid %s): %s", req.id, req.pid, reason)
+                if spec is not None and req.id not in self.agents:  # scheduled: its outcome
+                    self._note_missing(req.id, "no_path" if bad and not bad.bad_input else "lost",
+                                       f"spawn refused: {reason}")  # fmt: skip
                 continue
             self.world.add_agent(req.id, req.start, req.radius, req.max_speed)
             self.agents[req.id] = _Agent(req.id, req, self.tick, self.time)
@@ -485,6 +497,8 @@ class WorldProcess:
                 )
             )
             self._event("spawned", req.id, f"pid {req.pid}")
+            log.info(f"spawned agent {req.id} at {req.start}, goal {req.goal}, radius "
+                     f"{req.radius:g} m, pid {req.pid}, t = {self.time:.2f} s")  # fmt: skip
         self._pending = keep
 
     def _broadcast(self, now: float) -> None:
@@ -542,6 +556,7 @@ class WorldProcess:
             n1 = self.world.agent_collisions(agent_id)
             if n1 > n0:
                 self._event("collision", agent_id, f"{n1 - n0} new contact(s)")
+                log.info("agent %s: %d new contact(s) at t = %.2f s", agent_id, n1 - n0, self.time)
 
     def _finish(
         self, a: _Agent, status: AgentStatus, event: str, reason: str | None = None
@@ -549,9 +564,14 @@ class WorldProcess:
         a.status = status
         a.reason = reason
         a.end_time = self.time
-        if a.id in self.world and not self.world.is_parked(a.id):
+        if status == "no_path" and a.id in self.world:  # it never moved: no ghost in the way
+            self.world.remove_agent(a.id)
+        elif a.id in self.world and not self.world.is_parked(a.id):
             self.world.park(a.id)
         self._event(event, a.id, reason or "")
+        say = log.info if status == "arrived" else log.warning
+        say(f"agent {a.id} {status} at t = {self.time:.2f} s, {self.time - a.spawn_time:.1f} s "
+            f"after its spawn{': ' + reason if reason else ''}")  # fmt: skip
 
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
@@ -572,6 +592,9 @@ class WorldProcess:
         self.finished = True
         self.end_reason = reason
         self._ended_wall = time.monotonic()
+        done = sum(a.status == "arrived" for a in self.agents.values())
+        log.info(f"run ended at t = {self.time:.2f} s ({reason}): {done} of {len(self.agents)} "
+                 "agents arrived")  # fmt: skip
         for _ in range(3):  # agents tell a run that ended from a crashed world by this event
             self._event("ended", "", reason)
 
@@ -605,4 +628,4 @@ def serve(process: WorldProcess, should_stop: Callable[[], bool] = lambda: False
         return process.record()
     finally:
         if process.drops.total:
-            print(f"world: dropped {process.drops.counts} bad messages", file=sys.stderr)
+            log.warning("dropped %d bad messages %s", process.drops.total, process.drops.counts)

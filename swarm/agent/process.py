@@ -35,8 +35,8 @@ not the world package (pymunk), the map readers (PIL) or any plotting or table l
 from __future__ import annotations
 
 import bisect
+import logging
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,13 +45,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.core.errors import EXIT_NOT_ARRIVED, EXIT_OK
+from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
 from swarm.transport.base import PendingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
 
 __all__ = ["AgentConfig", "AgentProcess", "predict_own", "run_agent"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -295,9 +297,14 @@ class AgentProcess:
                     if self.respawns and self._controller is not None and "already" in msg.reason:
                         self._resume(now)  # the world never went away: it still has our body
                         return
-                    self._exit(EXIT_NOT_ARRIVED, f"spawn refused: {msg.reason}")
+                    bad = msg.bad_input and not self.respawns  # start or goal wrong: exit 2
+                    self._exit(
+                        EXIT_BAD_INPUT if bad else EXIT_NOT_ARRIVED, f"spawn refused: {msg.reason}"
+                    )
                     return
                 self._reply = msg
+                log.info(f"agent {c.id}: spawned at {self._start} in world {c.world!r} (t = "
+                         f"{msg.time:.2f} s, {msg.mode} clock)")  # fmt: skip
                 if self._token is None:
                     self._token = self.transport.declare_token(keys.alive_key(c.world, c.id))
                 self._query = self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout)
@@ -339,6 +346,7 @@ class AgentProcess:
         from swarm.planning.thetastar import NoPathError, ThetaStar
 
         grid = grid_msg.to_grid()
+        t0 = time.perf_counter()
         try:
             path = ThetaStar(grid, c.radius).plan(self._start, c.goal)
         except (NoPathError, ValueError) as exc:
@@ -348,6 +356,9 @@ class AgentProcess:
         self.transport.publish(
             keys.plan_key(c.world, c.id), m.encode(m.Plan(c.id, path.waypoints, path.length))
         )
+        log.info(f"agent {c.id}: planned {path.length:.2f} m ({len(path.waypoints)} waypoints) "
+                 f"to {c.goal} in {(time.perf_counter() - t0) * 1e3:.0f} ms (with the map's "
+                 "inflation and loading the compiled planner)")  # fmt: skip
         name = c.controller or self._reply.controller or DEFAULT_CONTROLLER
         params = (
             dict(self._reply.params)
@@ -364,15 +375,15 @@ class AgentProcess:
     def _orphan(self, now: float, why: str) -> None:
         """The world is gone: stop, and wait (bounded back-off) for it to come back."""
         c = self.config
-        print(f"agent {c.id}: world gone ({why}); waiting up to {c.world_gone_timeout:g} s for "
-              f"a world {c.world!r} to come back", file=sys.stderr)  # fmt: skip
+        log.warning(f"agent {c.id}: world gone ({why}); waiting up to {c.world_gone_timeout:g} "
+                    f"s for a world {c.world!r} to come back")  # fmt: skip
         self._phase = "orphan"
         self._orphan_since = now
         self._backoff = 0.2
         self._query = None
 
     def _resume(self, now: float) -> None:
-        print(f"agent {self.config.id}: the world still has our body; going on", file=sys.stderr)
+        log.info("agent %s: the world still has our body; going on", self.config.id)
         self._phase = "run"
         self._last_state_wall = now
 
@@ -401,7 +412,7 @@ class AgentProcess:
             self._last_tick = -1
             self._peers.clear()
             self._sent.clear()
-            print(f"agent {c.id}: world back; re-spawning at {self._start}", file=sys.stderr)
+            log.info("agent %s: world back; re-spawning at %s", c.id, self._start)
             return
         if now - self._orphan_since > c.world_gone_timeout:
             self._exit(EXIT_NOT_ARRIVED, f"world gone: no world {c.world!r} for "
@@ -464,6 +475,7 @@ class AgentProcess:
         measured = AgentState(c.id, pos[k], latest.velocities[k], float(latest.radii[k]),
                               c.max_speed, goal)  # fmt: skip
         if self._controller.arrived(measured):
+            log.info("agent %s: arrived in %.1f s", c.id, latest.time - self._reply.time)
             self._send(latest.tick, (0.0, 0.0), "arrived")
             self._final(EXIT_OK, "arrived", now)
             return
@@ -549,20 +561,17 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
             agent.transport.wait(agent.next_wakeup())
     finally:
         agent.close()
+    aid = agent.config.id
     if agent.drops.total:
-        print(f"agent {agent.config.id}: dropped {agent.drops.total} bad messages "
-              f"{agent.drops.counts}", file=sys.stderr)  # fmt: skip
+        log.warning(f"agent {aid}: dropped {agent.drops.total} bad messages {agent.drops.counts}")
     lost = getattr(agent.transport, "lost", None)
     if lost is not None:
-        print(
-            f"agent {agent.config.id}: impairment delivered "
-            f"{getattr(agent.transport, 'delivered', 0)}, lost {lost}",
-            file=sys.stderr,
-        )
+        got = getattr(agent.transport, "delivered", 0)
+        log.info(f"agent {aid}: impairment delivered {got}, lost {lost}")
     if agent.ages and max(agent.ages) > 0:
         ages = np.array(agent.ages) * 1e3
-        print(f"agent {agent.config.id}: data age median {np.median(ages):.0f} ms, "
-              f"p99 {np.percentile(ages, 99):.0f} ms", file=sys.stderr)  # fmt: skip
-    if code != EXIT_OK:
-        print(f"swarm agent {agent.config.id}: {agent.reason}", file=sys.stderr)
+        log.info(f"agent {aid}: data age median {np.median(ages):.0f} ms, p99 "
+                 f"{np.percentile(ages, 99):.0f} ms")  # fmt: skip
+    if code != EXIT_OK:  # the reason on stderr (docs/contract.md), also with --quiet
+        log.warning("swarm agent %s: %s", aid, agent.reason)
     return code

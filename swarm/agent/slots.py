@@ -25,9 +25,9 @@ the same scenario. This module is the claiming logic only; the command line is
 
 from __future__ import annotations
 
+import logging
 import os
 import random
-import sys
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -47,6 +47,8 @@ __all__ = [
     "pick_slot",
     "run_slot_agent",
 ]
+
+log = logging.getLogger(__name__)
 
 ENV_VARS: dict[str, str] = {
     "SWARM_SLOT": "scenario slot of `swarm agent --scenario`: auto, a 1-based index or an id "
@@ -203,20 +205,22 @@ def run_slot_agent(
             got = observer.claim(scenario, nonce, rng, observe)
             if not got:
                 transport.close()
-                print(
-                    f"swarm agent: no free slot in {scenario.source} (all "
-                    f"{len(scenario.agents)} agents taken or claimed)",
-                    file=sys.stderr,
+                log.warning(
+                    "swarm agent: no free slot in %s (all %d agents taken or claimed)",
+                    scenario.source,
+                    len(scenario.agents),
                 )
                 return EXIT_NOT_ARRIVED
             spec = scenario.agent(got)
         remaining = max(1.0, connect_timeout - (time.monotonic() - started))
-        print(f"swarm agent: slot {spec.id} (start {spec.start}, goal {spec.goal})", flush=True)
+        log.info("swarm agent: slot %s (start %s, goal %s)", spec.id, spec.start, spec.goal)
         agent = build(spec, transport, remaining)
         code = run_agent(agent, should_stop)  # closes the transport; reason on stderr
         if code != EXIT_OK and pinned is None and _is_taken(agent.reason, agent.config.id):
             refused.add(spec.id)  # the world has that id (an agent started by hand?)
-            print(f"swarm agent: slot {spec.id} refused ({agent.reason}); claiming another")
+            log.warning(
+                "swarm agent: slot %s refused (%s); claiming another", spec.id, agent.reason
+            )
             continue
         if code == EXIT_OK:
             print(f"swarm agent {agent.config.id}: arrived", flush=True)

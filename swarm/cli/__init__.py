@@ -21,11 +21,39 @@ from swarm.core.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, InputError
 COMMANDS = ("run", "demo", "world", "agent", "router", "plan", "view", "bench")
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dipole-swarm")
+    except PackageNotFoundError:  # a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def _every_parser(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """``parser`` and all its sub-command parsers, depth first."""
+    out = [parser]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):
+                out.extend(_every_parser(child))
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from swarm.cli.logs import add_logging_arguments
+
     parser = argparse.ArgumentParser(
         prog="swarm",
         description="Decentralised, dependable path planning for many robots (dipole flow field).",
+        epilog="exit status: 0 done; 1 internal failure; 2 bad input (file, field and fix on "
+        "stderr); 3 an agent could not arrive (swarm agent) or no path (swarm plan); 130 "
+        "interrupted (Ctrl-C). `swarm COMMAND --help` for each command.",
     )
+    parser.add_argument(
+        "--version", action="version", version=f"%(prog)s (dipole-swarm) {_version()}"
+    )
+    add_logging_arguments(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
@@ -36,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue  # command not built yet
         module.register(sub)
+    for child in _every_parser(parser)[1:]:
+        add_logging_arguments(child)
     return parser
 
 
@@ -46,11 +76,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse: 2 for a bad option, 0 for --help
         return int(exc.code or 0)
     try:
+        from swarm.cli.logs import setup_logging
+
+        setup_logging(args.log_level, args.quiet, args.log_format)
         return int(args.func(args))
     except InputError as exc:
         print(f"swarm {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # a run says where it stopped and what it wrote
+        if str(exc):
+            print(f"swarm {args.command}: {exc}", file=sys.stderr)
         return 130
     except Exception as exc:  # an internal failure: say what, exit 1
         import traceback

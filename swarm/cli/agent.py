@@ -9,6 +9,7 @@ Options given explicitly win over the scenario's agent.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import signal
@@ -21,6 +22,8 @@ if TYPE_CHECKING:
     from swarm.scenario.spec import AgentSpec
 
 __all__ = ["main", "register"]
+
+log = logging.getLogger(__name__)
 
 DEFAULT_RADIUS = 0.3
 DEFAULT_MAX_SPEED = 1.0
@@ -60,7 +63,11 @@ def register(subparsers: Any) -> None:
     )
     add_name_argument(p)
     p.add_argument(
-        "--connect-timeout", type=float, default=30.0, help="give up finding the world after S s"
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="give up finding the world (or its router) after S s, exit 3 (30)",
     )
     p.add_argument(
         "--world-gone-timeout",
@@ -193,7 +200,7 @@ def main(args: argparse.Namespace) -> int:
     import sys
 
     from swarm.agent.process import AgentProcess, run_agent
-    from swarm.cli.options import zenoh_options
+    from swarm.cli.options import describe_session, zenoh_options
     from swarm.transport.base import Transport
     from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
     from swarm.transport.zenoh import RouterUnreachable, open_transport
@@ -221,6 +228,11 @@ def main(args: argparse.Namespace) -> int:
         if slot != "auto":
             pick_slot(scenario, slot)
     options = zenoh_options(args)
+    who = args.id or (f"slot {slot} of {args.scenario}" if scenario else f"agent-{os.getpid()}")
+    where = describe_session(options, "agent")
+    log.info(
+        f"agent {who}: waiting for world {args.name!r} ({where}), up to {args.connect_timeout:g} s"
+    )
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: object) -> None:

@@ -21,7 +21,13 @@ from swarm.transport.zenoh import (
 )
 from swarm.wire.keys import DEFAULT_WORLD
 
-__all__ = ["ENV_VARS", "add_name_argument", "add_zenoh_arguments", "zenoh_options"]
+__all__ = [
+    "ENV_VARS",
+    "add_name_argument",
+    "add_zenoh_arguments",
+    "describe_session",
+    "zenoh_options",
+]
 
 ENV_VARS: dict[str, str] = {
     "SWARM_CONNECT": "endpoints to connect to, comma-separated (--connect)",
@@ -151,3 +157,22 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
             "--auth-dictionary",
         ),
     )
+
+
+def describe_session(options: ZenohOptions, role: str) -> str:
+    """How a session of ``role`` ("world", "agent", ...) with ``options`` reaches the others, in
+    words for the log: ``"peer, listening on tcp/127.0.0.1:7447"``, ``"client, connecting to
+    tcp/10.0.0.1:7447"`` (the endpoints :func:`~swarm.transport.zenoh.zenoh_config` chose)."""
+    import json
+
+    from swarm.transport.zenoh import zenoh_config
+
+    conf = zenoh_config(options, role)  # type: ignore[arg-type]
+    parts = [str(json.loads(conf.get_json("mode")))]
+    for key, verb in (("listen", "listening on"), ("connect", "connecting to")):
+        eps = json.loads(conf.get_json(f"{key}/endpoints") or "[]")
+        if eps:
+            parts.append(f"{verb} {', '.join(eps)}")
+    if options.config_file:
+        parts.append(f"configuration {options.config_file}")
+    return ", ".join(parts)

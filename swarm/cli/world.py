@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 from pathlib import Path
 from typing import Any
@@ -10,6 +11,8 @@ from typing import Any
 from swarm.core.errors import EXIT_OK, InputError
 
 __all__ = ["main", "register"]
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: Any) -> None:
@@ -67,7 +70,7 @@ def register(subparsers: Any) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Serve the world of ``args`` until it ends or a signal stops it."""
-    from swarm.cli.options import zenoh_options
+    from swarm.cli.options import describe_session, zenoh_options
     from swarm.transport.zenoh import open_transport
     from swarm.wire import keys
     from world.process import WorldConfig, WorldProcess, serve
@@ -116,7 +119,17 @@ def main(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    process = WorldProcess(config, open_transport(zenoh_options(args), "world"))
+    options = zenoh_options(args)
+    process = WorldProcess(config, open_transport(options, "world"))
+    g = config.grid
+    limit = "none" if config.time_limit is None else f"{config.time_limit:g} s"
+    log.info(
+        f"world {config.name!r} up ({describe_session(options, 'world')}): map {g.source}, "
+        f"{g.width} x {g.height} cells of {g.resolution:g} m ({g.width * g.resolution:g} x "
+        f"{g.height * g.resolution:g} m), {config.mode} clock, {config.rate:g} Hz, dt "
+        f"{config.dt:g} s, time limit {limit}, {len(config.schedule)} scheduled agents, "
+        f"controller {config.controller or 'each agent its own (default dipole-flow)'}"
+    )
     stream = None
     try:
         if args.out:

@@ -69,6 +69,11 @@ def run_inproc(
                     del agents[agent_id]
                     done.add(agent_id)
         return world.record()
+    except KeyboardInterrupt:  # Ctrl-C: the record up to now, agents still driving = timeout
+        from swarm.runtime.run import RunInterrupted
+
+        world.stop("interrupted")
+        raise RunInterrupted(world.time, None, world.record()) from None
     finally:
         for agent in agents.values():
             agent.close()

@@ -15,6 +15,7 @@ then killed, by its pid. Logs of every child go to ``DIR/logs/<name>.log``.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import signal
 import socket
@@ -32,6 +33,8 @@ from swarm.wire import keys
 from swarm.wire import messages as m
 
 __all__ = ["Children", "LaunchOptions", "free_port", "launch"]
+
+log = logging.getLogger(__name__)
 
 
 def free_port() -> int:
@@ -85,6 +88,7 @@ class Children:
         proc = self.procs.get(name)
         if proc is not None and proc.poll() is None:
             proc.kill()
+            log.info(f"killed {name} (pid {proc.pid}) on schedule (fail_at)")
 
     def wait_all(self, timeout: float) -> None:
         """Wait up to ``timeout`` [s] for every child to exit by itself."""
@@ -166,6 +170,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
 
     old = signal.signal(signal.SIGTERM, on_term)
     transport = None
+    sim_t = 0.0  # [s] the newest simulated time seen
     try:
         argv = [
             *_python(), "world",
@@ -181,6 +186,8 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         if options.video:
             argv.append("--video")
         wproc = children.start("world", argv, logs / "world.log")
+        log.info(f"world {world!r} (pid {wproc.pid}) on {endpoint}; run folder {out}, "
+                 f"each process's log in {logs}")  # fmt: skip
         # compile the planner and controller kernels once, here, while the world starts,
         # instead of in every agent process at once on a cold cache
         from swarm.runtime.warmup import warm_caches
@@ -217,10 +224,13 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         continue
                     if ev.detail == "spawn" and ev.agent in specs and ev.agent not in started:
                         started.add(ev.agent)
-                        children.start(
+                        child = children.start(
                             ev.agent,
                             _agent_argv(specs[ev.agent], world, endpoint, scenario, options),
                             logs / f"{ev.agent}.log",
+                        )
+                        log.debug(
+                            f"started agent {ev.agent} (pid {child.pid}) at t = {sim_t:.2f} s"
                         )
                     elif ev.detail == "fail":
                         children.kill(ev.agent)
@@ -230,6 +240,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         st = m.decode(latest[-1].payload)
                         if isinstance(st, m.State):
                             bar.update(st.time)
+                            sim_t = st.time
                     except m.MessageError:
                         pass
                 transport.wait(0.2)
@@ -238,6 +249,8 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         del children.procs["world"]
         children.wait_all(5.0)  # agents see the world's token go and exit by themselves
         return load_report(out)
+    except KeyboardInterrupt:
+        raise _interrupted(children, out, sim_t, scenario, options) from None
     finally:
         if transport is not None:
             transport.close()
@@ -267,6 +280,29 @@ def _world_died(
     except Exception as exc:  # the folder cannot be completed: say so, keep the first error
         kept = f"the run folder could not be completed: {exc}"
     return f"{reason} mid-run; {kept}. {_log_tail(out / 'logs' / 'world.log')}"
+
+
+def _interrupted(
+    children: Children, out: Path, sim_t: float, scenario: Scenario, options: LaunchOptions
+) -> BaseException:
+    """Ctrl-C or SIGTERM: end the world first, giving it time to write the run folder up to
+    now (its agents then count as ``timeout``), complete the folder if it could not; the
+    exception to raise (the agents are ended by the caller)."""
+    from swarm.runtime.run import RunInterrupted
+
+    world = children.procs.get("world")
+    if world is not None and world.poll() is None:
+        world.terminate()
+        try:
+            world.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            world.kill()
+            world.wait()
+    if world is not None and world.returncode != 0 and (out / "trajectories.csv").is_file():
+        with contextlib.suppress(Exception):  # best effort: the interruption is the news
+            _world_died(world.returncode, out, scenario, options, time.monotonic())
+    folder = out if (out / "report.json").is_file() else None
+    return RunInterrupted(sim_t, folder)
 
 
 def _log_tail(log: Path) -> str:

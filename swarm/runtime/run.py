@@ -22,10 +22,26 @@ from swarm.core.errors import InputError
 from swarm.results.record import RunRecord
 from swarm.scenario.spec import Scenario
 
-__all__ = ["TRANSPORTS", "RunResult", "default_run_folder", "run_scenario"]
+__all__ = ["TRANSPORTS", "RunInterrupted", "RunResult", "default_run_folder", "run_scenario"]
 
 TRANSPORTS = ("zenoh", "inproc")
 """``--transport``: real processes over Zenoh, or everything in this process."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C or SIGTERM after its processes were ended: ``time`` [s,
+    simulated] it had reached, ``folder`` the run folder written up to then (``None`` when
+    nothing was written); ``record`` the record so far of an in-process run."""
+
+    def __init__(self, time: float, folder: Path | None, record: RunRecord | None = None) -> None:
+        super().__init__(time, folder)
+        self.time = time
+        self.folder = folder
+        self.record = record
+
+    def __str__(self) -> str:
+        where = f"partial run folder: {self.folder}" if self.folder else "no run folder written"
+        return f"interrupted at t = {self.time:.1f} s; {where}"
 
 
 @dataclass
@@ -96,7 +112,14 @@ def run_scenario(
         from swarm.results.report import annotate_from_scenario, load_report, report_dict
         from swarm.runtime.inproc import run_inproc
 
-        record = run_inproc(scenario, seed=seed, compensation=compensation)
+        try:
+            record = run_inproc(scenario, seed=seed, compensation=compensation)
+        except RunInterrupted as exc:  # write what there is, then pass the interruption on
+            if write and exc.record is not None:
+                annotate_from_scenario(exc.record, scenario)
+                write_run_folder(folder, exc.record, scenario.load_grid(), plot=plot)
+                exc.folder = folder
+            raise
         annotate_from_scenario(record, scenario)
         if not write:
             return RunResult(None, report_dict(record), record)

@@ -8,7 +8,7 @@ on a cold cache. ``swarm run`` and ``make .venv`` call :func:`warm_caches` once,
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 
 import numpy as np
@@ -44,7 +44,7 @@ def warm_caches(controller: str = "dipole-flow") -> float:
         )
         ctrl.command(me, peers, 0.0)
     except Exception as exc:  # a warm-up must never stop a run
-        print(f"swarm: numba warm-up skipped: {exc}", file=sys.stderr)
+        logging.getLogger(__name__).warning("numba warm-up skipped: %s", exc)
     return time.perf_counter() - t0
 
 

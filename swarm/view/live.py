@@ -8,7 +8,7 @@ browser, many agents) makes the world wait.
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -77,7 +77,7 @@ def run_view(
             transport.wait(max(0.0, min(0.05, next_frame - time.monotonic())))
     finally:
         if observer.drops.total:
-            print(f"swarm view: dropped {observer.drops.counts} bad messages", file=sys.stderr)
+            logging.getLogger(__name__).warning("dropped bad messages %s", observer.drops.counts)
         server.close()
         if fox is not None:
             fox.close()

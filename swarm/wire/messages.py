@@ -149,7 +149,9 @@ class SpawnReply:
     [Hz], ``mode``, ``tick``/``time`` of the spawn, ``seed``, and the scenario's controller name
     and parameters (``controller`` empty = the agent's own choice); ``realtime_factor``
     [simulated s per wall s] of a realtime world; ``neighbour_radius`` [m] the default
-    neighbour radius of the world's agents (``swarm.control.neighbours``)."""
+    neighbour radius of the world's agents (``swarm.control.neighbours``). A refusal says why in
+    ``reason``; ``bad_input`` when the request itself is wrong (start or goal outside the map or
+    in an inflated obstacle, a bad radius: the agent exits 2, as ``swarm plan`` does)."""
 
     TAG: ClassVar[str] = "spawned"
     id: str
@@ -165,6 +167,7 @@ class SpawnReply:
     params: dict[str, float] = field(default_factory=dict)
     neighbour_radius: float = DEFAULT_NEIGHBOUR_RADIUS
     realtime_factor: float = 1.0
+    bad_input: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -440,6 +443,7 @@ def _dec_spawned(d: dict[str, Any], tag: str) -> SpawnReply:
         params=params,
         neighbour_radius=_num(d, "neighbour_radius", tag),
         realtime_factor=_num(d, "realtime_factor", tag) if "realtime_factor" in d else 1.0,
+        bad_input=bool(_need(d, "bad_input", bool, tag)) if "bad_input" in d else False,
     )
 
 
@@ -533,13 +537,15 @@ class DropCounter:
         self.counts: dict[str, int] = {}
 
     def drop(self, err: MessageError, key: str = "") -> None:
-        """Count ``err``; print it on stderr the first time its reason occurs."""
-        import sys
+        """Count ``err``; log it (warning) the first time its reason occurs."""
+        import logging
 
         n = self.counts.get(err.reason, 0)
         self.counts[err.reason] = n + 1
         if n == 0:
-            print(f"{self.owner}: dropped a bad message on {key or '?'}: {err}", file=sys.stderr)
+            logging.getLogger(__name__).warning(
+                "%s: dropped a bad message on %s: %s", self.owner, key or "?", err
+            )
 
     @property
     def total(self) -> int:
