@@ -84,6 +84,16 @@ def test_run_with_spawn_at_and_fail_at(tmp_path: Path, procs: Procs) -> None:
     a2 = next(a for a in rep["agents"] if a["id"] == "a2")
     assert abs(a2["spawn_time"] - 1.5) < 1e-9
     assert all(isinstance(a["pid"], int) for a in rep["agents"])
+    # the processes said what happened: logs/ holds it (issue 14)
+    world = (out / "logs" / "world.log").read_text()
+    for words in ("up (peer, listening on tcp/127.0.0.1:", "map ", "spawned agent a1 at (2.0, 2.0)",
+                  "spawned agent a2", "agent a1 arrived at t = ", "agent a3 failed at t = 1.00 s",
+                  "run ended at t = ", "2 of 3 agents arrived"):  # fmt: skip
+        assert words in world, (words, world)
+    a1 = (out / "logs" / "a1.log").read_text()
+    for words in ("waiting for world", "spawned at (2.0, 2.0)", "planned 4.00 m", "arrived in "):
+        assert words in a1, (words, a1)
+    assert "INFO" in a1 and "Traceback" not in world + a1
 
 
 def test_lockstep_repeats_and_matches_inproc(tmp_path: Path, procs: Procs) -> None:

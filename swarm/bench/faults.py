@@ -36,10 +36,14 @@ def register(subparsers: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), metavar="S.toml")
-    p.add_argument("--delays", nargs="+", type=float, default=list(DELAYS), metavar="MS")
-    p.add_argument("--losses", nargs="+", type=float, default=list(LOSSES), metavar="P")
-    p.add_argument("--jitter-ratio", type=float, default=0.3, help="jitter / delay (0.3)")
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), metavar="S.toml",
+                   help="scenario files")  # fmt: skip
+    p.add_argument("--delays", nargs="+", type=float, default=list(DELAYS), metavar="MS",
+                   help="receive delays [ms] of every agent")  # fmt: skip
+    p.add_argument("--losses", nargs="+", type=float, default=list(LOSSES), metavar="P",
+                   help="loss probabilities in [0, 1]")  # fmt: skip
+    p.add_argument("--jitter-ratio", type=float, default=0.3, metavar="R",
+                   help="uniform jitter [ms] = R x delay (0.3)")  # fmt: skip
     p.add_argument(
         "--controllers",
         nargs="+",
@@ -52,8 +56,8 @@ def register(subparsers: Any) -> None:
         default="both",
         help="with and/or without age compensation (both)",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="runs/bench-faults", metavar="DIR")
+    p.add_argument("--seed", type=int, default=0, help="seed of the impairment")
+    p.add_argument("--out", default="runs/bench-faults", metavar="DIR", help="output folder")
     p.add_argument("--markdown", action="store_true", help="print the table as markdown")
     p.set_defaults(func=main)
 

@@ -54,17 +54,19 @@ def register(subparsers: Any) -> None:
         "--data", default=DEFAULT_DATA, help=f"any-angle data folder (default {DEFAULT_DATA})"
     )
     p.add_argument(
-        "--maps", nargs="+", default=list(DEFAULT_MAPS), choices=sorted(MAPS), help="maps to run"
+        "--maps", nargs="+", default=list(DEFAULT_MAPS), choices=sorted(MAPS), help="maps"
     )
-    p.add_argument("--queries", type=int, default=30, help="queries per map for our planner (30)")
+    p.add_argument("--queries", type=int, default=30, metavar="N",
+                   help="queries per map for our planner (30)")  # fmt: skip
     p.add_argument(
         "--baseline-queries",
         type=int,
         default=3,
+        metavar="N",
         help="queries per map for python-motion-planning, 0 to skip (default 3; it takes seconds "
         "to minutes per query)",
     )
-    p.add_argument("--out", default="runs/bench/planner.json", help="JSON output file")
+    p.add_argument("--out", default="runs/bench/planner.json", metavar="FILE", help="JSON file")
     p.set_defaults(func=run)
 
 

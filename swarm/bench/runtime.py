@@ -59,10 +59,10 @@ def register(subparsers: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--agents", default="10,25,50", help="agent counts, comma-separated")
+    p.add_argument("--agents", default="10,25,50", metavar="N,N", help="agent counts")
     p.add_argument("--rate", type=float, default=20.0, help="state broadcasts per second [Hz]")
     p.add_argument("--seconds", type=float, default=20.0, help="measurement window [s]")
-    p.add_argument("--warmup", type=float, default=3.0, help="after every spawn, wait [s]")
+    p.add_argument("--warmup", type=float, default=3.0, help="wait after every spawn [s]")
     p.add_argument(
         "--topology",
         choices=["peer", "router"],
@@ -77,7 +77,7 @@ def register(subparsers: Any) -> None:
         help="a `swarm view` watching the world (with a reading and a stalled browser); "
         "both: every count without and with it, side by side",
     )
-    p.add_argument("--json", default="runs/bench-runtime.json", help="write the results here")
+    p.add_argument("--json", default="runs/bench-runtime.json", metavar="FILE", help="results")
     p.set_defaults(func=main)
 
 

@@ -86,10 +86,11 @@ def register(subparsers: Any) -> None:
         metavar="CONTROLLER=N",
         help="fewer (or more) seeds for one controller, e.g. flow=3 (repeatable)",
     )
-    p.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    p.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc",
+                   help="inproc: every run in one process; zenoh: as processes")  # fmt: skip
     p.add_argument("--jobs", type=int, default=1, help="parallel runs (processes, default 1)")
-    p.add_argument("--out", default="runs/bench-scenarios", metavar="DIR")
-    p.add_argument("--deadlock-time", type=float, default=10.0, metavar="S")
+    p.add_argument("--out", default="runs/bench-scenarios", metavar="DIR", help="output folder")
+    p.add_argument("--deadlock-time", type=float, default=10.0, metavar="S", help="window [s]")
     p.add_argument(
         "--zenoh-check",
         default="paper_fig2",

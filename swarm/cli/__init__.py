@@ -41,6 +41,7 @@ def _every_parser(parser: argparse.ArgumentParser) -> list[argparse.ArgumentPars
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from swarm.cli.helptext import finish_help
     from swarm.cli.logs import add_logging_arguments
 
     parser = argparse.ArgumentParser(
@@ -66,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
         module.register(sub)
     for child in _every_parser(parser)[1:]:
         add_logging_arguments(child)
+    for each in _every_parser(parser):
+        finish_help(each)
     return parser
 
 

@@ -38,6 +38,7 @@ def _pair(text: str) -> tuple[float, float]:
 
 def register(subparsers: Any) -> None:
     """Add ``swarm agent`` to ``subparsers``."""
+    from swarm.cli.helptext import controller_help
     from swarm.cli.options import add_name_argument, add_zenoh_arguments
 
     p = subparsers.add_parser(
@@ -59,7 +60,7 @@ def register(subparsers: Any) -> None:
         "--max-speed", type=float, default=None, help=f"speed limit [m/s] ({DEFAULT_MAX_SPEED})"
     )
     p.add_argument(
-        "--controller", default="", help="controller name (default: the world's scenario choice)"
+        "--controller", default="", help=controller_help("the world's, else dipole-flow")
     )
     add_name_argument(p)
     p.add_argument(
@@ -100,11 +101,13 @@ def register(subparsers: Any) -> None:
         help="seconds each claim step watches the other processes' claims (1.0)",
     )
     net = p.add_argument_group("network impairment (what this agent receives)")
-    net.add_argument("--net-delay", type=float, default=0.0, metavar="MS", help="delay [ms]")
+    net.add_argument("--net-delay", type=float, default=0.0, metavar="MS", help="delay [ms] (0)")
     net.add_argument(
-        "--net-jitter", type=float, default=0.0, metavar="MS", help="uniform jitter [ms]"
+        "--net-jitter", type=float, default=0.0, metavar="MS", help="uniform jitter [ms] (0)"
     )
-    net.add_argument("--net-loss", type=float, default=0.0, metavar="P", help="loss probability")
+    net.add_argument(
+        "--net-loss", type=float, default=0.0, metavar="P", help="loss probability (0)"
+    )
     net.add_argument("--seed", type=int, default=0, help="seed of the impairment (0)")
     p.add_argument(
         "--no-compensation",

@@ -67,19 +67,26 @@ def add_zenoh_arguments(
     g = parser.add_argument_group(
         "zenoh options (environment: SWARM_CONNECT, SWARM_LISTEN, SWARM_MODE, ...)"
     )
+    router = mode_flag is None  # `swarm router`: always a router, its own defaults
     g.add_argument(
         "--connect",
         action="append",
         metavar="ENDPOINT",
-        help=f"endpoint to connect to, repeatable (default: {DEFAULT_ENDPOINT} for agents "
+        help="another router to join, repeatable (default: none); env SWARM_CONNECT "
+        "(comma-separated)"
+        if router
+        else f"endpoint to connect to, repeatable (default: {DEFAULT_ENDPOINT} for agents "
         "and clients); env SWARM_CONNECT (comma-separated)",
     )
     g.add_argument(
         "--listen",
         action="append",
         metavar="ENDPOINT",
-        help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT} for a peer "
-        f"world, {DEFAULT_ROUTER_ENDPOINT} for a router); env SWARM_LISTEN",
+        help=f"endpoint to listen on, repeatable (default: {DEFAULT_ROUTER_ENDPOINT}); env "
+        "SWARM_LISTEN"
+        if router
+        else f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT} for a peer "
+        f"world, none for agents and clients); env SWARM_LISTEN",
     )
     if mode_flag is not None:
         g.add_argument(
@@ -94,9 +101,12 @@ def add_zenoh_arguments(
         "--zenoh-config", metavar="FILE", help="zenoh JSON5 configuration file; env "
         "SWARM_ZENOH_CONFIG",
     )  # fmt: skip
-    g.add_argument("--tls-ca", metavar="PEM", help="CA certificate for tls/ endpoints")
-    g.add_argument("--tls-cert", metavar="PEM", help="certificate for tls/ endpoints")
-    g.add_argument("--tls-key", metavar="PEM", help="private key of --tls-cert")
+    g.add_argument("--tls-ca", metavar="PEM", help="CA certificate for tls/ endpoints; env "
+                   "SWARM_TLS_CA")  # fmt: skip
+    g.add_argument("--tls-cert", metavar="PEM", help="certificate for tls/ endpoints; env "
+                   "SWARM_TLS_CERT")  # fmt: skip
+    g.add_argument("--tls-key", metavar="PEM", help="private key of --tls-cert; env "
+                   "SWARM_TLS_KEY")  # fmt: skip
 
 
 def _split(value: str | None) -> tuple[str, ...]:

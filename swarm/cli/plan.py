@@ -32,6 +32,8 @@ def _point(text: str) -> tuple[float, float]:
 
 def register(subparsers: Any) -> None:
     """Add the ``plan`` sub-command."""
+    from swarm.cli.helptext import RESOLUTION_HELP
+
     p = subparsers.add_parser(
         "plan",
         help="print the Theta* path for one query",
@@ -48,9 +50,7 @@ def register(subparsers: Any) -> None:
         "--goal", type=_point, required=True, metavar="X,Y", help="goal [m, world frame]"
     )
     p.add_argument("--radius", type=float, default=0.0, help="robot radius [m] (default 0)")
-    p.add_argument(
-        "--resolution", type=float, default=None, help="metres per cell (images and .map files)"
-    )
+    p.add_argument("--resolution", type=float, default=None, metavar="R", help=RESOLUTION_HELP)
     p.add_argument(
         "--json", action="store_true", help='print {"length": L, "waypoints": [[x, y], ...]}'
     )

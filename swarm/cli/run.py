@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from swarm.cli.helptext import controller_help
 from swarm.core.errors import EXIT_INTERNAL, EXIT_OK
 from swarm.runtime.run import TRANSPORTS
 
@@ -21,9 +22,9 @@ def register(subparsers: Any) -> None:
         "agent over Zenoh on 127.0.0.1 (a free port, a unique world name). Writes the run "
         "folder and prints a summary. Exit 0 when the run finished, whatever its outcome.",
     )
-    p.add_argument("scenario", metavar="SCENARIO.toml")
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="the scenario (docs/scenarios.md)")
     p.add_argument("--out", metavar="DIR", help="run folder (default runs/<scenario>-<time>)")
-    p.add_argument("--controller", default=None, help="override the scenario's controller")
+    p.add_argument("--controller", default=None, help=controller_help("the scenario's"))
     p.add_argument("--seed", type=int, default=0, help="seed (0)")
     p.add_argument(
         "--transport",
@@ -42,21 +43,23 @@ def register(subparsers: Any) -> None:
         type=float,
         default=None,
         metavar="MS",
-        help="every message an agent receives arrives MS [ms] late (plus jitter)",
+        help="every message an agent receives arrives MS [ms] late, plus jitter (default: the "
+        "scenario's [network] delay_ms, 0)",
     )
     p.add_argument(
         "--net-jitter",
         type=float,
         default=None,
         metavar="MS",
-        help="uniform extra receive delay in [0, MS] [ms]",
+        help="uniform extra receive delay in [0, MS] [ms] (default: [network] jitter_ms, 0)",
     )
     p.add_argument(
         "--net-loss",
         type=float,
         default=None,
         metavar="P",
-        help="probability that a message an agent receives is lost",
+        help="probability in [0, 1] that a message an agent receives is lost (default: "
+        "[network] loss, 0)",
     )
     p.add_argument(
         "--no-compensation",

@@ -33,7 +33,7 @@ def register(subparsers: Any) -> None:
         help="address the page listens on (127.0.0.1: this host only; 0.0.0.0 exposes it "
         "to the network, deliberately)",
     )
-    p.add_argument("--fps", type=float, default=10.0, help="frames per second at most (10)")
+    p.add_argument("--fps", type=float, default=10.0, help="frames at most [1/s] (10)")
     p.add_argument(
         "--foxglove",
         action="store_true",

@@ -17,6 +17,7 @@ log = logging.getLogger(__name__)
 
 def register(subparsers: Any) -> None:
     """Add ``swarm world`` to ``subparsers``."""
+    from swarm.cli.helptext import RESOLUTION_HELP, controller_help
     from swarm.cli.options import add_name_argument, add_zenoh_arguments
 
     p = subparsers.add_parser(
@@ -33,7 +34,7 @@ def register(subparsers: Any) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", metavar="S.toml", help="scenario file")
     src.add_argument("--map", metavar="MAP", help="map file (.png/.pgm, ROS .yaml, MovingAI .map)")
-    p.add_argument("--resolution", type=float, default=None, help="map resolution [m/cell]")
+    p.add_argument("--resolution", type=float, default=None, metavar="R", help=RESOLUTION_HELP)
     add_name_argument(p)
     p.add_argument(
         "--out",
@@ -52,7 +53,8 @@ def register(subparsers: Any) -> None:
         default=None,
         help="clock mode (default: the scenario's, realtime with --map)",
     )
-    p.add_argument("--controller", default=None, help="override the scenario's controller")
+    p.add_argument("--controller", default=None,
+                   help=controller_help("the scenario's; with --map each agent's own"))  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed recorded in the report (0)")
     p.add_argument("--rate", type=float, default=20.0, help="broadcast rate with --map [Hz]")
     p.add_argument("--dt", type=float, default=0.01, help="physics step with --map [s]")

@@ -36,6 +36,7 @@ Pure: numpy, Pillow and PyYAML only.
 from __future__ import annotations
 
 import difflib
+import logging
 import math
 import os
 from pathlib import Path
@@ -80,6 +81,25 @@ SUPPORTED_SUFFIXES = (".map", *_YAML_SUFFIXES, *_PRIMARY_IMAGE_SUFFIXES)
 """The main supported suffixes; any other image suffix Pillow registers is accepted as well."""
 
 
+_warned: set[str] = set()
+
+
+def _warn_no_resolution(p: Path, grid: OccupancyGrid) -> None:
+    """An image says nothing about its scale: 1 m per pixel is almost never meant (a 240 px
+    image becomes 240 m). Warn loudly, once per file and process, with the fix."""
+    key = str(p.resolve())
+    if key in _warned:
+        return
+    _warned.add(key)
+    beside = [y.name for y in (p.with_suffix(".yaml"), p.with_suffix(".yml")) if y.is_file()]
+    also = f"; or load {beside[0]} beside it, which sets one" if beside else ""
+    logging.getLogger(__name__).warning(
+        f"{p}: no resolution given for an image map, so 1 pixel = 1 m and the map is "
+        f"{grid.width:g} x {grid.height:g} m; give one (--resolution R, or [map] resolution = R "
+        f"in a scenario, R in m/pixel){also}"
+    )
+
+
 # --------------------------------------------------------------------------------- public API
 def load_map(
     path: str | os.PathLike[str],
@@ -90,8 +110,9 @@ def load_map(
 
     Args:
         path: the map file: an image, a ROS map_server ``.yaml`` or a MovingAI ``.map``.
-        resolution: cell edge [m/cell] for images and ``.map`` files; default 1.0. Must not be
-            given for a ``.yaml`` (it has its own).
+        resolution: cell edge [m/cell] for images and ``.map`` files; default 1.0 (the
+            MovingAI convention; for an image a warning is logged, since an image has no scale
+            of its own). Must not be given for a ``.yaml`` (it has its own).
         origin: world position [m] of the lower-left corner of the map for images and ``.map``
             files; default ``(0, 0)``. Must not be given for a ``.yaml``.
 
@@ -125,6 +146,8 @@ def load_map(
         grid = _make_grid(
             occupied, _check_resolution(resolution, name), _check_origin(origin, name), name
         )
+        if resolution is None:
+            _warn_no_resolution(p, grid)
     else:
         raise MapError(
             f"unknown map suffix {p.suffix!r}",
