@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swarm.control.registry import DEFAULT_CONTROLLER
 from swarm.results.record import AgentOutcome, RunRecord
 
 if TYPE_CHECKING:
@@ -49,7 +50,12 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
                 r = rows[rows[:, 1] == p._index[o.id]]
                 o.path_length = float(np.sum(np.hypot(*np.diff(r[:, 2:4], axis=0).T)))
     col = p.world.collisions
+    # a served world (swarm world --map) names none: each agent runs its own or the default
+    chosen = {a.id: a.request.controller or cfg.controller or DEFAULT_CONTROLLER
+              for a in p.agents.values()}  # fmt: skip
+    names = sorted(set(chosen.values()))
     extra: dict[str, Any] = {
+        "controllers": chosen,
         "world": cfg.name,
         "end_reason": p.end_reason,
         "dropped_messages": dict(p.drops.counts),
@@ -73,7 +79,7 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
         }
     return RunRecord(
         scenario=cfg.scenario,
-        controller=cfg.controller,
+        controller=cfg.controller or ", ".join(names) or DEFAULT_CONTROLLER,
         transport=cfg.transport,
         seed=cfg.seed,
         mode=cfg.mode,

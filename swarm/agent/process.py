@@ -351,7 +351,8 @@ class AgentProcess:
             path = ThetaStar(grid, c.radius).plan(self._start, c.goal)
         except (NoPathError, ValueError) as exc:
             self._send(self._last_tick, (0.0, 0.0), "no_path", f"no path: {exc}")
-            self._final(EXIT_NOT_ARRIVED, f"no path from {self._start} to {c.goal}: {exc}", now)
+            why = str(exc) if isinstance(exc, NoPathError) else f"no path: {exc}"
+            self._final(EXIT_NOT_ARRIVED, why, now)
             return
         self.transport.publish(
             keys.plan_key(c.world, c.id), m.encode(m.Plan(c.id, path.waypoints, path.length))

@@ -148,9 +148,8 @@ def plot_run(
             edgecolors="black",
             linewidths=0.5,
             zorder=5,
-            label="collision",
         )
-        ax.legend(loc="upper right", fontsize=7)
+    _legend(ax, contacts=bool(len(points)))
     if grid is not None:
         xmin, xmax, ymin, ymax = grid.extent
         ax.set_xlim(xmin, xmax)
@@ -164,13 +163,42 @@ def plot_run(
     ax.set_title(title, fontsize=9)
 
 
+def _legend(ax: Axes, *, contacts: bool) -> None:
+    """What the marks mean (in grey: every agent has its own colour), outside the map."""
+    from matplotlib.lines import Line2D
+
+    grey = "0.3"
+    items = [
+        Line2D([], [], linestyle="--", linewidth=0.9, color=grey, label="planned path"),
+        Line2D([], [], linestyle="-", linewidth=1.4, color=grey, label="driven"),
+        Line2D([], [], linestyle="", marker="o", mfc="none", color=grey, label="start"),
+        Line2D([], [], linestyle="", marker="x", mew=1.5, color=grey, label="goal"),
+        Line2D(
+            [],
+            [],
+            linestyle="",
+            marker="o",
+            markersize=9,
+            alpha=0.6,
+            color=grey,
+            markeredgecolor="black",
+            label="body at the end",
+        ),
+    ]
+    if contacts:
+        items.append(Line2D([], [], linestyle="", marker="*", markersize=10, color="red",
+                            markeredgecolor="black", label="contact began"))  # fmt: skip
+    ax.legend(handles=items, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7,
+              frameon=False, borderaxespad=0.0)  # fmt: skip
+
+
 def _figure(grid: OccupancyGrid | None, columns: int) -> Figure:
     if grid is not None:
         xmin, xmax, ymin, ymax = grid.extent
         aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
     else:
         aspect = 1.0
-    width = 6.5 * columns
+    width = 7.8 * columns  # the map and its legend beside it
     height = float(np.clip(6.5 * aspect, 2.5, 9.0)) + 0.8
     fig = Figure(figsize=(width, height), dpi=120, layout="constrained")
     FigureCanvasAgg(fig)

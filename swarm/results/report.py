@@ -18,11 +18,18 @@ from swarm.core.errors import InputError
 from swarm.results.record import RunRecord, driven_lengths
 
 if TYPE_CHECKING:
-    from rich.table import Table
+    from rich.console import RenderableType
 
     from swarm.scenario.spec import Scenario
 
-__all__ = ["REPORT_FILE", "annotate_from_scenario", "load_report", "report_dict", "summary_table"]
+__all__ = [
+    "REPORT_FILE",
+    "annotate_from_scenario",
+    "load_report",
+    "report_dict",
+    "summary_table",
+    "verdict",
+]
 
 REPORT_FILE = "report.json"
 
@@ -183,25 +190,53 @@ def _fmt(x: object, unit: str = "", digits: int = 2) -> str:
     return f"{x}{unit}"
 
 
-def summary_table(record: RunRecord | Mapping[str, Any]) -> Table:
-    """A rich table of a run (a :class:`RunRecord` or a loaded ``report.json``): one row per
-    agent, and the run's totals in the title and caption."""
+def verdict(report: Mapping[str, Any]) -> str:
+    """Why a run (a loaded ``report.json``) is or is not a success, in words: ``"success"`` or
+    e.g. ``"no success: 5 contacts (3 agent-agent, 2 agent-obstacle); 1 of 3 agents did not
+    arrive (a3 no_path)"``."""
+    if report.get("success"):
+        return "success"
+    why = []
+    coll = report.get("collisions") or {}
+    aa, ao = int(coll.get("agent_agent", 0) or 0), int(coll.get("agent_obstacle", 0) or 0)
+    if aa + ao:
+        kinds = ", ".join(f"{n} {k}" for n, k in ((aa, "agent-agent"), (ao, "agent-obstacle")) if n)
+        why.append(f"{aa + ao} contact{'s' if aa + ao > 1 else ''} ({kinds})")
+    agents = report.get("agents") or []
+    short = [a for a in agents if a.get("status") not in ("arrived", "failed")]
+    if short:
+        who = ", ".join(f"{a.get('id')} {a.get('status')}" for a in short[:5])
+        more = f", {len(short) - 5} more" if len(short) > 5 else ""
+        n = len([a for a in agents if a.get("status") != "failed"])
+        why.append(f"{len(short)} of {n} agents did not arrive ({who}{more})")
+    if report.get("complete") is False:
+        why.append(f"incomplete: {report.get('incomplete_reason') or 'the run did not end'}")
+    return "no success: " + ("; ".join(why) if why else "see report.json")
+
+
+def summary_table(record: RunRecord | Mapping[str, Any]) -> RenderableType:
+    """The summary of a run (a :class:`RunRecord` or a loaded ``report.json``) for a terminal:
+    one row per agent (units in the headers), the totals in the caption, then the verdict
+    (:func:`verdict`) and the reasons of the agents that did not arrive, one line each."""
+    from rich.console import Group
+    from rich.markup import escape
     from rich.table import Table
+    from rich.text import Text
 
     rep = report_dict(record) if isinstance(record, RunRecord) else record
     ok = bool(rep.get("success"))
-    title = (
-        f"{rep.get('scenario')} · {rep.get('controller')} · "
-        f"{'[green]success[/green]' if ok else '[red]no success[/red]'} · "
-        f"arrived {rep.get('arrived')}/{rep.get('total')}"
+    title = escape(
+        f"{rep.get('scenario')} · {rep.get('controller')} · arrived "
+        f"{rep.get('arrived')}/{rep.get('total')} · {'success' if ok else 'no success'}"
     )
     coll = rep.get("collisions") or {}
     caption = (
-        f"collisions agent-agent {coll.get('agent_agent', 0)}, "
+        f"contacts agent-agent {coll.get('agent_agent', 0)}, "
         f"agent-obstacle {coll.get('agent_obstacle', 0)} · "
         f"min separation {_fmt(rep.get('min_separation'), ' m', 3)} · "
         f"makespan {_fmt(rep.get('makespan'), ' s', 1)} · "
-        f"sim {_fmt(rep.get('sim_time'), ' s', 1)}, wall {_fmt(rep.get('wall_time'), ' s', 1)}"
+        f"simulated {_fmt(rep.get('sim_time'), ' s', 1)}, "
+        f"wall {_fmt(rep.get('wall_time'), ' s', 1)}"
     )
     table = Table(title=title, caption=caption)
     for name, justify in (
@@ -210,10 +245,10 @@ def summary_table(record: RunRecord | Mapping[str, Any]) -> Table:
         ("time to goal [s]", "right"),
         ("driven [m]", "right"),
         ("planned [m]", "right"),
-        ("collisions", "right"),
-        ("reason", "left"),
+        ("contacts", "right"),
     ):
-        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+        table.add_column(escape(name), justify=justify)  # type: ignore[arg-type]
+    below = Text(verdict(rep) + "\n", style="green" if ok else "red")
     for a in rep.get("agents", []):
         status = str(a.get("status"))
         style = "green" if status == "arrived" else ("yellow" if status == "failed" else "red")
@@ -224,6 +259,9 @@ def summary_table(record: RunRecord | Mapping[str, Any]) -> Table:
             _fmt(a.get("path_length")),
             _fmt(a.get("planned_length")),
             str(a.get("collisions", 0)),
-            str(a.get("reason") or ""),
         )
-    return table
+        if a.get("reason") and status != "arrived":
+            below.append(f"{a.get('id')} ({status}): ", style=style)
+            below.append(f"{a.get('reason')}\n")
+    below.rstrip()
+    return Group(table, below)
