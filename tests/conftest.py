@@ -3,6 +3,7 @@ hypothesis profile."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -24,11 +25,83 @@ ROOT = Path(__file__).resolve().parents[1]
 OPEN_MAP = ROOT / "maps" / "open.png"
 
 
+def _stat(pid: int) -> tuple[int, int] | None:
+    """(parent pid, start time in clock ticks) of process ``pid``, ``None`` once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return int(fields[1]), int(fields[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def descendants(pid: int) -> list[tuple[int, int]]:
+    """Every process below ``pid`` (children, their children, ...) as ``(pid, start time)``,
+    from ``/proc``. Take it while ``pid`` runs: once a parent dies its children are re-parented
+    and the tree is gone."""
+    children: dict[int, list[tuple[int, int]]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (st := _stat(int(entry.name))) is not None:
+            children.setdefault(st[0], []).append((int(entry.name), st[1]))
+    out: list[tuple[int, int]] = []
+    todo = [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child[0])
+    return out
+
+
+def alive(proc: tuple[int, int]) -> bool:
+    """Whether the process ``(pid, start time)`` still runs (not a reused pid, not a zombie)."""
+    st = _stat(proc[0])
+    if st is None or st[1] != proc[1]:
+        return False
+    try:
+        return Path(f"/proc/{proc[0]}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def end_tree(procs: list[tuple[int, int]], grace: float = 5.0) -> None:
+    """SIGTERM every process of ``procs`` (``(pid, start time)``) still running, SIGKILL those
+    left after ``grace`` [s]; by pid, checked against the start time (never a reused pid)."""
+    for proc in procs:
+        if alive(proc):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc[0], signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    while any(alive(p) for p in procs) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for proc in procs:
+        if alive(proc):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc[0], signal.SIGKILL)
+
+
+def _become_subreaper() -> bool:
+    """Make this (the test) process the reaper of its orphans (Linux ``PR_SET_CHILD_SUBREAPER``):
+    a process whose parent dies (a SIGKILLed ``swarm run``'s world and agents) is re-parented to
+    us instead of to init, so it stays in our tree and a fixture can still find it."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(36, 1, 0, 0, 0)) == 0  # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        return False
+
+
+SUBREAPER = _become_subreaper()
+
+
 class Procs:
-    """Child processes of one test; :meth:`end_all` terminates then kills each by its pid."""
+    """Child processes of one test; :meth:`end_all` ends each and every process below them (the
+    world and agents a ``swarm run`` started in their own sessions, also after the launcher
+    died: orphans come back to this process, the subreaper), by pid."""
 
     def __init__(self) -> None:
         self.procs: list[subprocess.Popen[str]] = []
+        self._before = {pid for pid, _ in descendants(os.getpid())}
 
     def swarm(self, *args: str) -> subprocess.Popen[str]:
         """Start ``python -m swarm ARGS`` (stdout/stderr captured as text)."""
@@ -42,6 +115,8 @@ class Procs:
         return proc
 
     def end_all(self) -> None:
+        own = {p.pid for p in self.procs}
+        below = [d for d in descendants(os.getpid()) if d[0] not in self._before | own]
         for p in self.procs:
             if p.poll() is None:
                 os.kill(p.pid, signal.SIGTERM)
@@ -52,8 +127,12 @@ class Procs:
             except subprocess.TimeoutExpired:
                 os.kill(p.pid, signal.SIGKILL)
                 p.wait()
-            # Any agent the launcher started is in the launcher's bookkeeping; an agent the
-            # launcher could not end would show up in its log, not here.
+        end_tree(below)  # what a launcher could not end (or left behind when it was killed)
+        for pid, _start in below:  # orphans re-parented to us: reap them (no zombies)
+            st = _stat(pid)
+            if st is not None and st[0] == os.getpid():
+                with contextlib.suppress(ChildProcessError):
+                    os.waitpid(pid, 0)
 
 
 @pytest.fixture
