@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -99,6 +100,49 @@ def test_zenoh_pubsub_query_liveliness(pair: tuple[Transport, Transport]) -> Non
     assert pending.poll() == [b"HELLO"]
     tok.undeclare()
     assert _changes(live, server) == [("@t/alive/a1", False)]
+
+
+def test_zenoh_wait_returns_early_when_a_sample_arrives(
+    pair: tuple[Transport, Transport],
+) -> None:
+    """``wait(20 s)`` returns as soon as a sample arrives (the doorbell), not after its timeout
+    (a ``wait`` that always sleeps its full timeout would take 20 s here), and it waits when
+    nothing comes (a ``wait`` that returns at once would spin). Deadlines only, with wide
+    margins: a loaded 2-core machine delivers on loopback in well under 5 s."""
+    server, client = pair
+    sub = server.subscribe("t/early", capacity=4)
+    deadline = time.monotonic() + 10  # the route is up: one sample goes through
+    while not sub.drain():
+        assert time.monotonic() < deadline, "no sample on loopback within 10 s"
+        client.publish("t/early", b"0")
+        server.wait(0.05)
+    time.sleep(0.2)  # let the warm-up's stragglers arrive; then forget them
+    server.wait(0.0)
+    sub.drain()
+    t0 = time.monotonic()
+    server.wait(0.3)  # nothing is sent: it waits (about) its timeout
+    assert time.monotonic() - t0 >= 0.25, "wait returned at once with nothing arrived"
+    waiting = threading.Event()
+    stop = threading.Event()
+
+    def publish_while_waited() -> None:  # publishes until the waiter has seen a sample
+        waiting.wait(10)
+        while not stop.is_set():
+            client.publish("t/early", b"1")
+            stop.wait(0.1)
+
+    th = threading.Thread(target=publish_while_waited, daemon=True)
+    th.start()
+    try:
+        t0 = time.monotonic()
+        waiting.set()
+        server.wait(20.0)
+        took = time.monotonic() - t0
+    finally:
+        stop.set()
+        th.join(5)
+    assert took < 5.0, f"wait(20) returned only after {took:.1f} s: no early wake"
+    assert [r.payload for r in sub.drain()][:1] == [b"1"]
 
 
 def test_zenoh_wait_wakes_on_message(pair: tuple[Transport, Transport]) -> None:
