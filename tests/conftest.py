@@ -18,7 +18,7 @@ from hypothesis import settings
 
 # Property tests draw the same examples on every run (CI must not fail at random); examples that
 # once failed are pinned with @example where they are found.
-settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("repeatable", derandomize=True, print_blob=True)
 settings.load_profile("repeatable")
 
 ROOT = Path(__file__).resolve().parents[1]
