@@ -1,0 +1,85 @@
+"""The commands that make the README's first output and its figures, run as a user runs them
+(``python -m swarm ...``, real processes over Zenoh) on tiny inputs: ``swarm demo`` (as it is:
+the README's first command), ``swarm bench faults`` (one short scenario, delay 0 and 100 ms)
+and ``swarm bench runtime`` (two agents, a 2 s window). Only what they write and print is
+checked, never a timing."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import ROOT, write_scenario
+
+TWO_SHORT = """
+[[agents]]
+id = "a1"
+start = [2.0, 2.0]
+goal = [5.0, 2.0]
+[[agents]]
+id = "a2"
+start = [2.0, 5.0]
+goal = [5.0, 5.0]
+"""
+
+
+def _swarm(*args: str, timeout: float) -> subprocess.CompletedProcess[str]:
+    """``python -m swarm ARGS``; subprocess.run ends it (by its pid) on the timeout."""
+    return subprocess.run(
+        [sys.executable, "-m", "swarm", *args], cwd=ROOT, capture_output=True, text=True,
+        timeout=timeout,
+    )  # fmt: skip
+
+
+def test_swarm_demo_writes_both_runs_and_the_figure(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    done = _swarm("demo", "--out", str(out), "--quiet", timeout=400)
+    assert done.returncode == 0, done.stderr
+    for ctrl in ("flow", "dipole-flow"):
+        rep = json.loads((out / ctrl / "report.json").read_text())
+        assert rep["complete"] is True and rep["total"] == 3, rep
+        assert (out / ctrl / "trajectories.csv").is_file()
+        assert ctrl in done.stdout
+    assert (out / "fig2.png").stat().st_size > 10_000
+    # The paper's point: with the dipole field every agent arrives without a contact.
+    dip = json.loads((out / "dipole-flow" / "report.json").read_text())
+    assert dip["arrived"] == 3, dip
+
+
+def test_swarm_bench_faults_on_a_tiny_sweep(tmp_path: Path) -> None:
+    sc = write_scenario(tmp_path / "two.toml", TWO_SHORT, time_limit=40)
+    out = tmp_path / "faults"
+    done = _swarm(
+        "bench", "faults", "--scenarios", str(sc), "--delays", "0", "100", "--losses", "0",
+        "--controllers", "dipole-flow", "--compensation", "on", "--out", str(out), "--quiet",
+        timeout=400,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = json.loads((out / "faults.json").read_text())["rows"]
+    assert [(r["delay_ms"], r["loss"], r["compensation"]) for r in rows] == [
+        (0, 0, True),
+        (100, 0, True),
+    ], rows
+    for r in rows:
+        assert r["total"] == 2 and r["arrived"] == 2 and r["collisions"] == 0, r
+        assert (Path(r["run_folder"]) / "report.json").is_file()
+    assert (out / "faults.png").stat().st_size > 5_000
+    assert f"wrote {out / 'faults.json'}" in done.stdout
+
+
+def test_swarm_bench_runtime_on_two_agents(tmp_path: Path) -> None:
+    path = tmp_path / "runtime.json"
+    done = _swarm(
+        "bench", "runtime", "--agents", "2", "--seconds", "2", "--warmup", "1",
+        "--json", str(path), "--quiet", timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(path.read_text())["rows"]
+    assert len(rows) == 1, rows
+    r = rows[0]
+    assert r["agents"] == 2 and r["agents_alive"] == 2, r
+    assert r["latency_median_ms"] is not None and r["latency_median_ms"] > 0, r
+    assert r["latency_count"] > 0 and r["agent_rss_mib_median"] > 0, r
+    assert "world lat. median [ms]" in done.stdout
