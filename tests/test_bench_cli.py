@@ -42,7 +42,8 @@ def test_swarm_demo_writes_both_runs_and_the_figure(tmp_path: Path) -> None:
         assert rep["complete"] is True and rep["total"] == 3, rep
         assert (out / ctrl / "trajectories.csv").is_file()
         assert (out / f"replay-{ctrl}.html").is_file()  # beside the figure, as the README says
-        assert f"run folder: {out / ctrl}" in done.stdout
+        flat = "".join(done.stdout.split())  # rich wraps long lines at 80 columns in a pipe
+        assert f"runfolder:{out / ctrl}" in flat
     assert (out / "fig2.png").stat().st_size > 10_000
     # The paper's point: with the dipole field every agent arrives without a contact.
     dip = json.loads((out / "dipole-flow" / "report.json").read_text())
