@@ -84,4 +84,4 @@ def test_swarm_bench_runtime_on_two_agents(tmp_path: Path) -> None:
     assert r["agents"] == 2 and r["agents_alive"] == 2, r
     assert r["latency_median_ms"] is not None and r["latency_median_ms"] > 0, r
     assert r["latency_count"] > 0 and r["agent_rss_mib_median"] > 0, r
-    assert "world lat. median [ms]" in done.stdout
+    assert f"wrote {path}" in done.stdout
