@@ -28,23 +28,23 @@ the agent exits 3 when it sees that.
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
-from swarm.core.grid import OccupancyGrid
+from swarm.planning.reach import Reachability
 from swarm.results.record import AgentStatus, RunRecord
-from swarm.scenario.spec import AgentSpec, MapChangeSpec, MoverSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
+from world.config import WorldConfig
 from world.edits import MapEditor
 from world.movers import Movers
 from world.physics import World
@@ -55,68 +55,10 @@ if TYPE_CHECKING:
 
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
 
+log = logging.getLogger(__name__)
+
 _EPS = 1e-9
 _RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Everything the world process needs. Times [s]: ``dt``, ``time_limit`` simulated (``None``
-    = serve until stopped); the ``*_timeout`` ones are wall-clock bounds."""
-
-    grid: OccupancyGrid
-    name: str = keys.DEFAULT_WORLD
-    scenario: str = "world"
-    dt: float = 0.01
-    rate: float = 20.0
-    time_limit: float | None = 120.0
-    mode: str = "lockstep"
-    realtime_factor: float = 1.0
-    schedule: tuple[AgentSpec, ...] = ()
-    map_changes: tuple[MapChangeSpec, ...] = ()
-    movers: tuple[MoverSpec, ...] = ()
-    controller: str = ""
-    params: dict[str, float] = field(default_factory=dict)
-    seed: int = 0
-    transport: str = "zenoh"
-    max_agents: int | None = 1000
-    end_when_done: bool = True
-    lockstep_timeout: float = 2.0
-    first_command_timeout: float = 60.0
-    spawn_timeout: float = 60.0
-    fail_timeout: float = 10.0
-    stale_after: float = 0.5
-    silence_timeout: float = 5.0
-    heartbeat: float = 0.25
-
-    @classmethod
-    def from_scenario(
-        cls, scenario: Scenario, *, seed: int, transport: str, name: str
-    ) -> WorldConfig:
-        """The world of ``scenario`` (command-line overrides already applied)."""
-        w = scenario.world
-        return cls(
-            grid=scenario.load_grid(),
-            name=name,
-            scenario=scenario.name,
-            dt=w.dt,
-            rate=w.rate,
-            time_limit=w.time_limit,
-            mode=w.mode,
-            realtime_factor=w.realtime_factor,
-            schedule=tuple(scenario.agents),
-            map_changes=tuple(scenario.map_changes),
-            movers=tuple(scenario.movers),
-            controller=scenario.controller.name,
-            params=dict(scenario.controller.params),
-            seed=seed,
-            transport=transport,
-        )
-
-    @property
-    def steps_per_tick(self) -> int:
-        """Physics steps per broadcast, at least 1."""
-        return max(1, round(1.0 / (self.rate * self.dt)))
 
 
 @dataclass
@@ -161,6 +103,7 @@ class WorldProcess:
         self.transport = transport
         self.clock = clock
         self.world = World(config.grid, dt=config.dt, max_agents=config.max_agents)
+        self._reach = Reachability(config.grid)  # start and goal checked before a body is made
         w = config.name
         self.tick = 0
         self.finished = False
@@ -357,10 +300,10 @@ class WorldProcess:
     def _announce_map(self, change: m.MapChange) -> None:
         """Publish map version ``change.version`` (the diff, and the map for the queryable)."""
         self._map_bytes = m.encode(m.MapData.from_grid(self.world.grid, change.version))
+        self._reach = Reachability(self.world.grid)  # spawns are checked on the map as it is
         self.transport.publish(keys.map_changes_key(self.config.name), m.encode(change))
         what = "replaced" if change.full else change.edit.describe()
-        print(f"world: map version {change.version} at t = {self.time:.2f} s: {what}",
-              file=sys.stderr)  # fmt: skip
+        log.info(f"world: map version {change.version} at t = {self.time:.2f} s: {what}")
         self._event("map_changed", "", f"version {change.version}: {what}")
 
     def _serve_stats(self) -> None:
@@ -443,15 +386,16 @@ class WorldProcess:
             return True
         return False
 
-    def _note_missing(self, agent_id: str) -> None:
-        """A scheduled agent never asked for a body: record it as lost (once)."""
+    def _note_missing(self, agent_id: str, status: AgentStatus = "lost",
+                      why: str = "its process never asked for a body") -> None:  # fmt: skip
+        """A scheduled agent never got a body (it never asked, or was refused): its outcome."""
         spec = self._schedule[agent_id]
         req = m.SpawnRequest(agent_id, spec.start, spec.goal, spec.radius, spec.max_speed, "")
-        a = _Agent(agent_id, req, self.tick, self.time, status="lost")
-        a.reason = "its process never asked for a body"
+        a = _Agent(agent_id, req, self.tick, self.time, status=status)
+        a.reason = why
         a.end_time = self.time
         self.agents[agent_id] = a
-        self._event("lost", agent_id, a.reason)
+        self._event("lost" if status == "lost" else status, agent_id, a.reason)
 
     def _announce(self, agent_id: str, what: str, now: float) -> None:
         key = f"{what}:{agent_id}"
@@ -486,13 +430,20 @@ class WorldProcess:
                 keep.append((req, q))  # early: answered when it is due
                 continue
             reason = self.world.check_spawn(req.id, req.start, req.radius, req.max_speed)
+            # start and goal as the planner sees them, before any body is made (bad input: exit 2)
+            bad = None if req.id in self.world else self._reach.refusal(req.start, req.goal,
+                                                                        req.radius)  # fmt: skip
+            reason = bad.reason if bad is not None else reason
             if reason is None and req.id in self.agents:
                 reason = f"agent id {req.id!r} was already used in this run"
-            if reason is None and not all(math.isfinite(v) for v in req.goal):
-                reason = "goal must be finite"
             if reason is not None:
-                q.reply(m.encode(m.SpawnReply(req.id, False, reason)))
+                wrong = bool(bad and bad.bad_input)
+                q.reply(m.encode(m.SpawnReply(req.id, False, reason, bad_input=wrong)))
                 self._event("refused", req.id, reason)
+                log.warning("refused agent %s (pid %s): %s", req.id, req.pid, reason)
+                if spec is not None and req.id not in self.agents:  # scheduled: its outcome
+                    self._note_missing(req.id, "no_path" if bad and not bad.bad_input else "lost",
+                                       f"spawn refused: {reason}")  # fmt: skip
                 continue
             self.world.add_agent(req.id, req.start, req.radius, req.max_speed)
             self.agents[req.id] = _Agent(req.id, req, self.tick, self.time)
@@ -519,6 +470,8 @@ class WorldProcess:
                 )
             )
             self._event("spawned", req.id, f"pid {req.pid}")
+            log.info(f"spawned agent {req.id} at {req.start}, goal {req.goal}, radius "
+                     f"{req.radius:g} m, pid {req.pid}, t = {self.time:.2f} s")  # fmt: skip
         self._pending = keep
 
     def _broadcast(self, now: float) -> None:
@@ -580,6 +533,7 @@ class WorldProcess:
             n1 = self.world.agent_collisions(agent_id)
             if n1 > n0:
                 self._event("collision", agent_id, f"{n1 - n0} new contact(s)")
+                log.info("agent %s: %d new contact(s) at t = %.2f s", agent_id, n1 - n0, self.time)
 
     def _finish(
         self, a: _Agent, status: AgentStatus, event: str, reason: str | None = None
@@ -587,9 +541,14 @@ class WorldProcess:
         a.status = status
         a.reason = reason
         a.end_time = self.time
-        if a.id in self.world and not self.world.is_parked(a.id):
+        if status == "no_path" and a.id in self.world:  # it never moved: no ghost in the way
+            self.world.remove_agent(a.id)
+        elif a.id in self.world and not self.world.is_parked(a.id):
             self.world.park(a.id)
         self._event(event, a.id, reason or "")
+        say = log.info if status == "arrived" else log.warning
+        say(f"agent {a.id} {status} at t = {self.time:.2f} s, {self.time - a.spawn_time:.1f} s "
+            f"after its spawn{': ' + reason if reason else ''}")  # fmt: skip
 
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
@@ -610,6 +569,9 @@ class WorldProcess:
         self.finished = True
         self.end_reason = reason
         self._ended_wall = time.monotonic()
+        done = sum(a.status == "arrived" for a in self.agents.values())
+        log.info(f"run ended at t = {self.time:.2f} s ({reason}): {done} of {len(self.agents)} "
+                 "agents arrived")  # fmt: skip
         for _ in range(3):  # agents tell a run that ended from a crashed world by this event
             self._event("ended", "", reason)
 
@@ -643,4 +605,4 @@ def serve(process: WorldProcess, should_stop: Callable[[], bool] = lambda: False
         return process.record()
     finally:
         if process.drops.total:
-            print(f"world: dropped {process.drops.counts} bad messages", file=sys.stderr)
+            log.warning("dropped %d bad messages %s", process.drops.total, process.drops.counts)

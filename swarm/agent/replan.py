@@ -55,8 +55,9 @@ def plan_timed(
     t0 = time.process_time()
     try:
         path = ThetaStar(grid, radius).plan(start, goal)
-    except (NoPathError, ValueError) as exc:
-        return Planned(None, str(exc), time.process_time() - t0)
+    except (NoPathError, ValueError) as exc:  # the planner's message names start and goal
+        why = str(exc) if isinstance(exc, NoPathError) else f"no path: {exc}"
+        return Planned(None, why, time.process_time() - t0)
     return Planned(path, "", time.process_time() - t0)
 
 
