@@ -234,3 +234,44 @@ def test_an_obstacle_far_from_every_path_costs_no_replan(tmp_path: Path) -> None
     assert {a["status"] for a in rep["agents"]} == {"arrived"}
     assert [a["replans"] for a in rep["agents"]] == [0, 0, 0]
     assert rep["extra"]["map_version"] == 1
+
+
+class _Reply:
+    def __init__(self, payload: bytes) -> None:
+        self.payload = payload
+
+    def poll(self) -> list[bytes]:
+        return [self.payload]
+
+
+def test_after_a_lost_change_the_agent_fetches_the_map_and_replans_on_it() -> None:
+    from swarm.agent.replan import PathKeeper
+
+    g = _grid()
+    wall = MapEdit(add=((4.5, 0.0, 5.5, 3.5),))  # leaves a gap at the top
+    current = apply_edit(apply_edit(g, MapEdit(add=((8.0, 4.0, 8.5, 4.5),))), wall)
+    fetched: list[int] = []
+    plans: list[tuple[float, bool]] = []
+
+    def fetch() -> _Reply:
+        fetched.append(1)
+        return _Reply(m.encode(m.MapData.from_grid(current, 2)))
+
+    keeper = PathKeeper(
+        MapFollower(g, 0, 0.3),
+        lambda path, grid: ("controller", grid),
+        lambda path, seconds, replan: plans.append((path.length, replan)),
+        fetch,
+        (9.0, 1.0),
+    )
+    assert keeper.first((1.0, 1.0)) == "" and plans == [(8.0, False)]
+    change = m.MapChange(2, 1.0, np.array(wall.add), np.zeros((0, 4)))  # version 1 was lost
+    keeper.follow([change], (2.0, 1.0))  # a gap: ask for the map
+    assert fetched == [1] and keeper.follower.version == 0
+    keeper.follow([], (2.0, 1.0))  # the reply: the current map, replanned around the wall
+    assert keeper.follower.version == 2 and len(plans) == 2 and plans[1][1] is True
+    assert (
+        plans[1][0] > 8.5 and keeper.replans == 1 and keeper.controller[1] is keeper.follower.grid
+    )
+    keeper.follow([change], (2.0, 1.0))  # stale now
+    assert keeper.follower.ignored == 1 and len(plans) == 2
