@@ -24,6 +24,7 @@ SAMPLES: list[m.Message] = [
     m.Command("a1", 13, (0.0, 0.0), "no_path", "start blocked"),
     m.SpawnRequest("a1", (1.0, 2.0), (3.0, 4.0), 0.3, 1.0, "flow", 4242),
     m.SpawnRequest("a1", (1.0, 2.0), (3.0, 4.0), 0.3, 1.0, "", None),
+    m.SpawnRequest("a1", (1.0, 2.0), (3.0, 4.0), 0.3, 1.0, "", 7, "robot-7.local"),
     m.SpawnReply("a1", True, "", 0.01, 20.0, "lockstep", 3, 0.15, 9, "flow", {"k1": 2.0}, 4.0),
     m.SpawnReply("a1", True, controller="dipole-flow", params={"rho": 0.5, "pass_on_right": False}),
     m.SpawnReply("a1", False, "overlaps an obstacle"),
@@ -36,6 +37,24 @@ SAMPLES: list[m.Message] = [
 @pytest.mark.parametrize("msg", SAMPLES, ids=lambda x: type(x).__name__)
 def test_round_trip_plain(msg: m.Message) -> None:
     assert m.decode(m.encode(msg)) == msg
+
+
+def test_spawn_request_host_is_optional_both_ways() -> None:
+    """``host`` came later: a request without it (an older agent) decodes with ``""``, and a
+    decoder ignores fields it does not know (so an older world takes a newer agent's request);
+    the protocol version did not change."""
+    d = msgpack.unpackb(m.encode(SAMPLES[2]))
+    del d["host"]
+    old = m.decode(bytes(msgpack.packb(d, use_bin_type=True)))
+    assert isinstance(old, m.SpawnRequest) and old.host == "" and old.pid == 4242
+    d["later_field"] = [1, 2]
+    assert m.decode(bytes(msgpack.packb(d, use_bin_type=True))) == old
+    d["host"] = "h" * (m.MAX_HOST_CHARS + 1)
+    with pytest.raises(m.MessageError, match="host"):
+        m.decode(bytes(msgpack.packb(d, use_bin_type=True)))
+    d["host"] = 12
+    with pytest.raises(m.MessageError, match="host"):
+        m.decode(bytes(msgpack.packb(d, use_bin_type=True)))
 
 
 def test_round_trip_state() -> None:

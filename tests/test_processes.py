@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,8 @@ def test_world_and_three_agent_processes(tmp_path: Path, procs: Procs, port: int
     rep = _report(out)
     assert rep["arrived"] == 3 and rep["transport"] == "zenoh"
     assert {a["id"]: a["pid"] for a in rep["agents"]} == {k: p.pid for k, p in agents.items()}
+    host = socket.gethostname()  # every process here ran on this host
+    assert rep["host"] == host and {a["host"] for a in rep["agents"]} == {host}
     assert (out / "trajectories.csv").exists() and (out / "trajectories.png").exists()
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +33,7 @@ def build_record(p: WorldProcess) -> RunRecord:
             planned_length=a.planned_length,
             collisions=p.world.agent_collisions(a.id) if a.id in p.world else 0,
             reason=a.reason,
+            host=a.request.host or None,
         )
         if a.arrival_time is not None:
             o.time_to_goal = a.arrival_time - a.spawn_time
@@ -85,4 +87,5 @@ def build_record(p: WorldProcess) -> RunRecord:
         agent_ids=ids,
         planned_paths={a.id: a.planned for a in p.agents.values() if a.planned is not None},
         extra=extra,
+        host=socket.gethostname(),
     )

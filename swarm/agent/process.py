@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import socket
 import sys
 import time
 from collections.abc import Callable
@@ -52,6 +53,8 @@ from swarm.wire import keys
 from swarm.wire import messages as m
 
 __all__ = ["AgentConfig", "AgentProcess", "predict_own", "run_agent"]
+
+_HOST = socket.gethostname()  # sent with the spawn request: report.json records it
 
 
 @dataclass(frozen=True)
@@ -269,7 +272,7 @@ class AgentProcess:
     def _request(self) -> m.SpawnRequest:
         c = self.config
         return m.SpawnRequest(c.id, self._start, c.goal, c.radius, c.max_speed, c.controller,
-                              c.pid)  # fmt: skip
+                              c.pid, _HOST)  # fmt: skip
 
     def _poll_spawn(self, now: float) -> None:
         c = self.config

@@ -78,7 +78,7 @@ def load_record(out: Path) -> RunRecord:
             id=a["id"], pid=a.get("pid"), status=a["status"], time_to_goal=a.get("time_to_goal"),
             spawn_time=a.get("spawn_time"), path_length=a.get("path_length") or 0.0,
             planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
-            reason=a.get("reason"),
+            reason=a.get("reason"), host=a.get("host"),
         )
         for a in rep["agents"]
     ]  # fmt: skip
@@ -104,7 +104,7 @@ def load_record(out: Path) -> RunRecord:
         collisions_agent_obstacle=col.get("agent_obstacle", 0),
         min_separation=rep["min_separation"] if rep["min_separation"] is not None else np.inf,
         trajectories=np.array(rows) if rows else np.zeros((0, 6)), agent_ids=ids,
-        planned_paths=paths, extra=extra,
+        planned_paths=paths, extra=extra, host=rep.get("host"),
     )  # fmt: skip
 
 

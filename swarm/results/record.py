@@ -40,6 +40,7 @@ class AgentOutcome:
     planned_length: float | None = None  # Theta* length reported by the agent
     collisions: int = 0
     reason: str | None = None  # why it failed / was refused / was lost
+    host: str | None = None  # name of the host its process ran on (None: unknown)
 
     @property
     def arrived(self) -> bool:
@@ -69,6 +70,7 @@ class RunRecord:
     agent_ids: list[str] = field(default_factory=list)
     planned_paths: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     extra: dict[str, object] = field(default_factory=dict)
+    host: str | None = None  # name of the host the world ran on
 
 
 def driven_lengths(record: RunRecord) -> dict[str, float]:

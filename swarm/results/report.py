@@ -98,6 +98,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
                 "spawn_time": _finite(a.spawn_time),
                 "path_ratio": ratio,
                 "reason": a.reason,
+                "host": a.host,
             }
         )
     extra: dict[str, object] = {}
@@ -128,6 +129,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
         "path_ratio": float(np.mean(ratios)) if ratios else None,
         "statuses": statuses,
         "reasons": {a.id: a.reason for a in record.agents if not a.arrived and a.reason},
+        "host": record.host,
         "extra": extra,
     }
 

@@ -51,6 +51,7 @@ __all__ = [
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 8 * 1024 * 1024  # a 2000 x 2000 map packs to 0.5 MB; states are a few kB
+MAX_HOST_CHARS = 255  # a host name (RFC 1035: at most 253 characters)
 
 FLAG_ACTIVE = 1  # body driven by a live agent
 FLAG_PARKED = 2  # body fixed where it stopped (arrived, lost, failed): an obstacle
@@ -131,7 +132,9 @@ class Command:
 @dataclass(frozen=True)
 class SpawnRequest:
     """An agent asks for a body. Positions [m, world frame], ``radius`` [m], ``max_speed``
-    [m/s]; ``pid`` is the OS process id of the asking process (``None`` in-process)."""
+    [m/s]; ``pid`` is the OS process id of the asking process (``None`` in-process), ``host``
+    the name of the host it runs on (``""`` = unknown: a sender older than the field; decoders
+    older than it ignore it, so the protocol version stays 1)."""
 
     TAG: ClassVar[str] = "spawn"
     id: str
@@ -141,6 +144,7 @@ class SpawnRequest:
     max_speed: float
     controller: str
     pid: int | None = None
+    host: str = ""
 
 
 @dataclass(frozen=True)
@@ -406,6 +410,9 @@ def _dec_spawn(d: dict[str, Any], tag: str) -> SpawnRequest:
     pid = d.get("pid")
     if pid is not None and (not isinstance(pid, int) or isinstance(pid, bool)):
         raise MessageError("field", f"{tag}: field 'pid' must be an integer or nil")
+    host = _str(d, "host", tag, "")
+    if len(host) > MAX_HOST_CHARS:
+        raise MessageError("field", f"{tag}: field 'host' is longer than {MAX_HOST_CHARS}")
     return SpawnRequest(
         id=_id(d, "id", tag),
         start=_pair(d, "start", tag),
@@ -414,6 +421,7 @@ def _dec_spawn(d: dict[str, Any], tag: str) -> SpawnRequest:
         max_speed=_num(d, "max_speed", tag),
         controller=_str(d, "controller", tag),
         pid=pid,
+        host=host,
     )
 
 
