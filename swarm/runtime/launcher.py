@@ -9,7 +9,9 @@ its clock until each of these has happened, so the run stays deterministic.
 
 Every child is started in its own session and kept in :class:`Children`; whatever happens
 (end, Ctrl-C, SIGTERM, an exception in the launcher) every child still running is terminated,
-then killed, by its pid. Logs of every child go to ``DIR/logs/<name>.log``.
+then killed, by its pid. A launcher killed outright (SIGKILL, the OOM killer) runs no code: its
+children then get SIGKILL from the kernel (:mod:`swarm.runtime.lifeline`, Linux). Logs of every
+child go to ``DIR/logs/<name>.log``.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from pathlib import Path
 from types import FrameType
 
 from swarm.results.report import load_report
+from swarm.runtime.lifeline import parent_death_hook
 from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.wire import keys
 from swarm.wire import messages as m
@@ -59,9 +62,11 @@ class Children:
     def __init__(self) -> None:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._logs: list[object] = []
+        self._lifeline = parent_death_hook()
 
     def start(self, name: str, argv: list[str], log: Path) -> subprocess.Popen[bytes]:
-        """Start ``argv`` as child ``name`` in its own session, output to ``log``."""
+        """Start ``argv`` as child ``name`` in its own session, output to ``log``; it gets
+        SIGKILL from the kernel if this process dies first (Linux)."""
         log.parent.mkdir(parents=True, exist_ok=True)
         fh = open(log, "wb")  # noqa: SIM115 - closed in end_all
         self._logs.append(fh)
@@ -74,6 +79,7 @@ class Children:
             stdin=subprocess.DEVNULL,
             start_new_session=True,
             env=env,
+            preexec_fn=self._lifeline,  # prctl + getppid only: safe with threads (lifeline.py)
         )
         self.procs[name] = proc
         return proc
