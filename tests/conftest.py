@@ -32,11 +32,15 @@ class Procs:
 
     def swarm(self, *args: str) -> subprocess.Popen[str]:
         """Start ``python -m swarm ARGS`` (stdout/stderr captured as text)."""
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        return self.start([sys.executable, "-m", "swarm", *args])
+
+    def start(self, argv: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+        """Start ``argv`` (with ``env`` added to the environment) in a process group of its
+        own, so that a wrapper (``faketime CMD``) and what it runs end together."""
+        full = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "swarm", *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-            env=env, start_new_session=True,
+            argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+            env=full, start_new_session=True,
         )  # fmt: skip
         self.procs.append(proc)
         return proc
@@ -44,16 +48,28 @@ class Procs:
     def end_all(self) -> None:
         for p in self.procs:
             if p.poll() is None:
-                os.kill(p.pid, signal.SIGTERM)
+                _signal_group(p.pid, signal.SIGTERM)
         deadline = time.monotonic() + 5
         for p in self.procs:
             try:
                 p.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                os.kill(p.pid, signal.SIGKILL)
+                _signal_group(p.pid, signal.SIGKILL)
                 p.wait()
             # Any agent the launcher started is in the launcher's bookkeeping; an agent the
             # launcher could not end would show up in its log, not here.
+
+
+def _signal_group(pid: int, sig: int) -> None:
+    """Send ``sig`` to the process group that ``pid`` leads (it was started in a session of its
+    own, so the group is the process and whatever it ran), or to ``pid`` alone."""
+    try:
+        if os.getpgid(pid) == pid:
+            os.killpg(pid, sig)
+        else:
+            os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
 
 
 @pytest.fixture

@@ -16,12 +16,14 @@ Life of an agent:
    controller (which selects its neighbours) -> :class:`~swarm.wire.messages.Command`,
 5. arrival (the controller's test) -> ``arrived`` command; exits 0 once the world confirmed it.
 
-Faults (``docs/runtime.md``): in realtime the agent knows each state's age from its wall stamp
-and predicts itself (from the commands it sent) and its peers (by their velocities) to "now",
-growing the peers' radii with the age. It exits 3 "declared lost" when the world says so (a
-frozen process that resumed too late). The world is gone when its liveliness token disappears
-(at once: zenoh keeps the token alive from its own threads, so a world stalled by a loaded CPU
-keeps it; a killed world's goes in milliseconds, a frozen or cut-off one's after the 2 s lease)
+Faults (``docs/runtime.md``): in realtime the agent knows each state's age from its wall stamp,
+measured against the world's clock (:class:`~swarm.agent.clock.ClockOffset`: the hosts' clocks
+need not agree), and predicts itself (from the commands it sent) and its peers (by their
+velocities) to "now", growing the peers' radii with the age. It exits 3 "declared lost" when
+the world says so (a frozen process that resumed too late). The world is gone when its
+liveliness token disappears (at once: zenoh keeps the token alive from its own threads, so a
+world stalled by a loaded CPU keeps it; a killed world's goes in milliseconds, a frozen or
+cut-off one's after the 2 s lease)
 or, as a fallback, when no state came for ``world_timeout`` [s, wall] (10 s: a world under load
 or holding its lockstep clock can be silent for seconds). The agent then stops, waits with a
 bounded back-off for a world of the same name, re-spawns at its last known position and goes
@@ -46,6 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.agent.clock import ClockOffset, Pinger
 from swarm.core.errors import EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
 from swarm.transport.base import PendingQuery, Transport
@@ -197,6 +200,9 @@ class AgentProcess:
         self._last_position: tuple[float, float] | None = None
         self._peers: dict[str, _Peer] = {}
         self._sent: list[tuple[float, NDArray[np.float64]]] = []
+        self._world_clock = ClockOffset()  # our wall clock minus the world's
+        self._map_sent = 0.0
+        self._pinger = Pinger(transport, keys.stats_key(w))
 
     # ------------------------------------------------------------------ main step
     def poll(self) -> int | None:
@@ -304,6 +310,7 @@ class AgentProcess:
                 if self._token is None:
                     self._token = self.transport.declare_token(keys.alive_key(c.world, c.id))
                 self._query = self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout)
+                self._map_sent = now
                 self._phase = "map"
                 return
         if self.respawns and now - self._orphan_since > c.world_gone_timeout:
@@ -326,6 +333,8 @@ class AgentProcess:
         if replies is None:
             return
         self._query = None
+        if replies:
+            self._world_clock.observe_round_trip(now - self._map_sent, now)
         grid_msg = None
         for raw in replies:
             try:
@@ -404,6 +413,7 @@ class AgentProcess:
             self._last_tick = -1
             self._peers.clear()
             self._sent.clear()
+            self._world_clock.reset()  # a new world, perhaps on another host
             print(f"agent {c.id}: world back; re-spawning at {self._start}", file=sys.stderr)
             return
         if now - self._orphan_since > c.world_gone_timeout:
@@ -424,6 +434,9 @@ class AgentProcess:
                 continue
             if isinstance(msg, m.State) and not msg.tile:
                 latest = msg if latest is None or msg.tick >= latest.tick else latest
+                if msg.stamp > 0:
+                    self._world_clock.observe(msg.stamp, self.wall(), now)
+        self._poll_ping(now)
         if latest is None:
             # The token is the world's presence (its DELETE arrives at once); silence alone is
             # only a fallback, with a long timeout: a world on a loaded machine, or holding its
@@ -446,15 +459,21 @@ class AgentProcess:
         self._drive(latest, k, now)
 
     def _age(self, st: m.State) -> float:
-        """How old ``st`` is now [s, simulated]: the world's wall stamp against ours (0 in
-        lockstep, where the world waits for us, or when the clocks disagree)."""
+        """How old ``st`` is now [s, simulated]: the world's wall stamp against our wall clock
+        corrected by the estimated offset between the two (:mod:`swarm.agent.clock`); 0 in
+        lockstep, where the world waits for us, or without a stamp."""
         assert self._reply is not None
         if self._reply.mode != "realtime" or st.stamp <= 0:
             return 0.0
-        wall_age = self.wall() - st.stamp
-        if not 0.0 <= wall_age < 5.0:  # clocks not synchronised: cannot tell
-            return 0.0
-        return wall_age * self._reply.realtime_factor
+        return self._world_clock.age(st.stamp, self.wall()) * self._reply.realtime_factor
+
+    def _poll_ping(self, now: float) -> None:
+        """Realtime: a round trip to the world now and then bounds the one-way delay."""
+        assert self._reply is not None
+        if self._reply.mode == "realtime":
+            rtt = self._pinger.poll(now)
+            if rtt is not None:
+                self._world_clock.observe_round_trip(rtt, now)
 
     def _drive(self, latest: m.State, k: int, now: float) -> None:
         c = self.config
