@@ -207,9 +207,12 @@ def test_frozen_agent_is_lost_within_the_lease_and_exits_3_when_resumed(
     _victim_lost_the_others_arrived(world, out, procs)
 
 
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["killed", "stopped"])
 def test_world_killed_and_restarted_agents_wait_quietly_then_respawn_and_arrive(
-    tmp_path: Path, procs: Procs, endpoint: str, listener_factory: Any
+    tmp_path: Path, procs: Procs, endpoint: str, listener_factory: Any, sig: int
 ) -> None:
+    """The world dies (SIGKILL) or is stopped (SIGTERM, as ``docker compose restart world``
+    does): either way its agents wait, then re-spawn in the new world and arrive."""
     world = _world(procs, endpoint, "phoenix", tmp_path / "w1")
     lst = listener_factory(endpoint, "phoenix")
     agents = {
@@ -219,7 +222,7 @@ def test_world_killed_and_restarted_agents_wait_quietly_then_respawn_and_arrive(
         for a, (s, g) in TWO.items()
     }
     wait_for(lambda: all(_moving(lst, a, TWO[a][0]) for a in TWO), TIMEOUT, "agents to move")
-    os.kill(world.pid, signal.SIGKILL)
+    os.kill(world.pid, sig)
     world.wait(TIMEOUT)
     # The agents now wait for a world: measure their CPU over a few seconds.
     cpu0 = {a: _cpu_seconds(p.pid) for a, p in agents.items()}

@@ -17,6 +17,10 @@ One tick ``k`` (``steps_per_tick = round(1 / (rate * dt))`` physics steps):
    planning). Realtime: until the wall clock reaches the next tick (``realtime_factor``).
 3. *Apply* every command at once (two phases), ``World.step(steps_per_tick)``.
 
+The run is over at the time limit, when every scheduled agent is done, or on a ``Control``
+"end": the world then says so (an ``ended`` event) and its agents exit. A world stopped by a
+signal says nothing: to its agents it is gone, and they wait for it to come back (a restart).
+
 An agent whose token disappears is ``lost`` (``failed`` when the schedule made it fail), its
 body parked where it stops: a dead robot does not vanish. Arrived agents are parked too. In
 realtime a running agent whose commands stop is braked to zero after ``stale_after`` [s, wall]
@@ -526,7 +530,7 @@ class WorldProcess:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
         self.transport.publish(keys.events_key(self.config.name), m.encode(ev))
 
-    def _end(self, reason: str) -> None:
+    def _end(self, reason: str, announce: bool = True) -> None:
         if self.finished:
             return
         for a in self._running():  # still driving when the run ended, for whatever reason
@@ -538,12 +542,15 @@ class WorldProcess:
         self.finished = True
         self.end_reason = reason
         self._ended_wall = time.monotonic()
-        for _ in range(3):  # agents tell a run that ended from a crashed world by this event
+        for _ in range(3 if announce else 0):  # agents tell a run that is over by this event
             self._event("ended", "", reason)
 
     def stop(self, reason: str = "stopped") -> None:
-        """End the run now (e.g. on SIGINT)."""
-        self._end(reason)
+        """Stop this world process now (SIGINT, SIGTERM): the record is complete up to here,
+        but the run is not declared over. Its agents see a world gone (its token vanishes)
+        and wait for a world of the same name to come back, as after a crash: stopping and
+        starting the world (``docker compose restart world``, a supervisor) is a restart."""
+        self._end(reason, announce=False)
 
     # ------------------------------------------------------------------ results
     def record(self) -> RunRecord:

@@ -382,6 +382,7 @@ class AgentProcess:
         self._orphan_since = now
         self._backoff = 0.2
         self._query = None
+        self._state_sub.drain()  # states sent before it went do not say it is back
 
     def _resume(self, now: float) -> None:
         print(f"agent {self.config.id}: the world still has our body; going on", file=sys.stderr)
@@ -445,12 +446,13 @@ class AgentProcess:
                 self._orphan(now, f"no state for {c.world_timeout:g} s")
             return
         self._last_state_wall = now
+        if c.id not in latest.ids:
+            if self._last_tick >= 0:  # bodies are never removed: this is another world
+                self._orphan(now, "a world without our body took its place")
+            return  # else: not in this state yet
         if latest.tick <= self._last_tick:
             return
-        try:
-            k = latest.ids.index(c.id)
-        except ValueError:
-            return  # not in this state yet
+        k = latest.ids.index(c.id)
         self._last_tick = latest.tick
         flags = int(latest.flags[k])
         if flags & m.FLAG_PARKED and not flags & m.FLAG_ACTIVE:
