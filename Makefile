@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-netns bench lint typecheck clean
+.PHONY: demo test test-slow test-netns test-compose image bench lint typecheck clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/swarm demo --out runs/demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow and not compose" -q
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
@@ -30,6 +30,15 @@ test-slow: $(STAMP)
 # Multi-host deployment emulated in network namespaces (root, `ip netns`, `nft`).
 test-netns: $(STAMP)
 	$(BIN)/python -m pytest -m netns -q -s tests/test_multihost.py
+
+# The image, without an image registry (docker/image.sh): a debootstrap base, a local wheelhouse.
+image: $(STAMP)
+	PYTHON=$(BIN)/python docker/image.sh
+
+# Compose for real (docker/test-compose.sh): installs and starts a Docker engine when there is
+# none, builds the image, runs tests/test_compose_up.py, tears everything down.
+test-compose: $(STAMP)
+	PYTHON=$(BIN)/python docker/test-compose.sh
 
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[bench]'
