@@ -66,7 +66,9 @@ print("\n".join(p["project"]["dependencies"] + p["project"]["optional-dependenci
                 + p["build-system"]["requires"]))
 PY
     log "wheelhouse docker/wheels ($(wc -l < "$req") requirements)"
-    "$PYTHON" -m pip wheel --quiet --wheel-dir docker/wheels --find-links docker/wheels -r "$req"
+    # (pip's notes about this machine's own index locations are not ours to print)
+    "$PYTHON" -m pip wheel --quiet --wheel-dir docker/wheels --find-links docker/wheels -r "$req" \
+        2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
     rm -f "$req"
 }
 
@@ -76,5 +78,7 @@ if [ -z "${BASE:-}" ]; then
 fi
 wheelhouse
 log "docker build $IMAGE from $BASE (no network)"
+# The classic builder where the buildx plugin is missing (Debian's docker.io has none).
+docker buildx version >/dev/null 2>&1 || export DOCKER_BUILDKIT=0
 docker build --quiet --network none --build-arg "BASE=$BASE" -t "$IMAGE" . >/dev/null
 log "built $IMAGE ($(docker image inspect --format '{{.Size}}' "$IMAGE" | awk '{printf "%.0f MB", $1/1e6}'))"
