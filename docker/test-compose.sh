@@ -67,5 +67,5 @@ fi
 step "compose"
 PYTHON="$PYTHON" docker/image.sh
 step "image"
-"$PYTHON" -m pytest -m compose -q -rs tests/test_compose_up.py
+"$PYTHON" -m pytest -m compose -q -rs -s tests/test_compose_up.py
 step "tests"

@@ -96,11 +96,14 @@ def _name(what: str) -> str:
 
 def _scratch(tmp_path: Path) -> Path:
     """A project directory with the compose files (the image has everything else), so that the
-    blocks' certs/, users.txt and runs/ land here and not in the checkout."""
+    blocks' certs/, users.txt and runs/ land here and not in the checkout; ``runs`` made as
+    section 1 makes it (the newcomer has been there)."""
     d = tmp_path / "project"
     d.mkdir()
     for f in ROOT.glob("docker-compose*.yml"):
         shutil.copy(f, d / f.name)
+    (d / "runs").mkdir(mode=0o777)
+    (d / "runs").chmod(0o777)  # whatever the umask
     return d
 
 
@@ -271,14 +274,26 @@ def _moving(w: Watcher, ids: list[str], by: float = 0.5) -> Callable[[], bool]:
     return cond
 
 
-def _lost_within(w: Watcher, agent: str, since: float, limit: float, what: str) -> float:
-    wait_until(lambda: w.first("lost", agent, since) is not None, limit + 10.0,
+def _timed(op: Callable[[], object]) -> tuple[float, float]:
+    """Do ``op``; when it was issued and when it returned [s, monotonic]."""
+    t_start = time.monotonic()
+    op()
+    return t_start, time.monotonic()
+
+
+def _lost_after(w: Watcher, agent: str, when: tuple[float, float], limit: float,
+                what: str) -> float:  # fmt: skip
+    """How long after the operation ``when`` returned the world declared ``agent`` lost (0
+    when the event came before the command returned); fail beyond ``limit`` [s]."""
+    t_start, t_done = when
+    wait_until(lambda: w.first("lost", agent, t_start) is not None, limit + 10.0,
                f"{agent} to be declared lost after {what}")  # fmt: skip
-    t = w.first("lost", agent, since)
+    t = w.first("lost", agent, t_start)
     assert t is not None
-    took = t - since
-    print(f"{what}: {agent} lost {took:.2f} s after the operation returned")
-    assert took <= limit, f"{what}: {agent} lost after {took:.2f} s > {limit} s"
+    took = max(0.0, t - t_done)
+    print(f"{what}: {agent} lost {took:.2f} s after the command returned "
+          f"({t - t_start:.2f} s after it was issued)")  # fmt: skip
+    assert took <= limit, f"{what}: {agent} lost {took:.2f} s after, more than {limit} s"
     return took
 
 
@@ -311,19 +326,17 @@ def test_faults_with_container_operations(clis: dict[str, list[str]], subnets: S
     print(f"restart: all re-spawned {time.monotonic() - t_restart:.1f} s after `restart world`")
     kill, pause, cut, *others = ids
     # 2. docker kill: the socket closes, lost at once.
-    docker("kill", slots[kill])
-    _lost_within(w, kill, time.monotonic(), 1.0, "docker kill")
+    _lost_after(w, kill, _timed(lambda: docker("kill", slots[kill])), 1.0, "docker kill")
     # 3. docker pause: silence, lost after one lease; told so after unpause.
-    docker("pause", slots[pause])
-    _lost_within(w, pause, time.monotonic(), 2.5, "docker pause")
+    _lost_after(w, pause, _timed(lambda: docker("pause", slots[pause])), 2.5, "docker pause")
     docker("unpause", slots[pause])
     assert p.wait_exit(slots[pause], 60) == 3
     assert "declared lost" in p.logs(slots[pause]), p.logs(slots[pause])
     # 4. docker network disconnect: lost after one lease.
     (net,) = json.loads(docker("inspect", "--format", "{{json .NetworkSettings.Networks}}",
                                slots[cut]))  # fmt: skip
-    docker("network", "disconnect", net, slots[cut])
-    _lost_within(w, cut, time.monotonic(), 2.5, "docker network disconnect")
+    cut_at = _timed(lambda: docker("network", "disconnect", net, slots[cut]))
+    _lost_after(w, cut, cut_at, 2.5, "docker network disconnect")
     # The other three arrive, in the restarted world's run.
     (world,) = p.containers("world")
     assert p.wait_exit(world, RUN_TIMEOUT) == 0, p.logs(world)
@@ -360,10 +373,9 @@ def test_two_sites_link_cut(clis: dict[str, list[str]], subnets: Subnets,
     (router_b,) = p.containers("router-b")
     wan = next(n for n in json.loads(docker("inspect", "--format",
                "{{json .NetworkSettings.Networks}}", router_b)) if n.endswith("_wan"))  # fmt: skip
-    docker("network", "disconnect", wan, router_b)
-    t_cut = time.monotonic()
-    took = [_lost_within(w, i, t_cut, 2.5, "cutting the link") for i in sorted(site_b)]
-    print(f"link cut: site B lost after {max(took):.2f} s (slowest of {len(took)})")
+    cut_at = _timed(lambda: docker("network", "disconnect", wan, router_b))
+    took = [_lost_after(w, i, cut_at, 2.5, "cutting the link") for i in sorted(site_b)]
+    print(f"cutting the link: site B's {len(took)} agents lost within {max(took):.2f} s")
     (world,) = p.containers("world")
     assert p.wait_exit(world, RUN_TIMEOUT) == 0, p.logs(world)
     rep = _report(folder / "runs" / "faults")
