@@ -17,7 +17,7 @@
 # $DSW_CACHE/docker, so a later run reuses them; its pid file and runtime state in $STATE.
 set -euo pipefail
 
-DSW_CACHE="${DSW_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/dipole-swarm}"
+DSW_CACHE="${DSW_CACHE:-${XDG_CACHE_HOME:-${HOME:-/root}/.cache}/dipole-swarm}"
 STATE="${DSW_ENGINE_STATE:-/run/dipole-swarm}"
 SOCK="/var/run/docker.sock"
 COMPOSE_GO="compose-go==2.40.3"

@@ -13,7 +13,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-DSW_CACHE="${DSW_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/dipole-swarm}"
+DSW_CACHE="${DSW_CACHE:-${XDG_CACHE_HOME:-${HOME:-/root}/.cache}/dipole-swarm}"
 PYTHON="${PYTHON:-python3}"
 IMAGE="${IMAGE:-dipole-swarm:latest}"
 SUITE=bookworm

@@ -28,7 +28,7 @@ cleanup() {
     trap - EXIT INT TERM
     if timeout 10 docker info >/dev/null 2>&1; then
         local ids nets
-        ids="$(docker ps -a -q --filter "label=com.docker.compose.project" \
+        ids="$(docker ps -a --filter "label=com.docker.compose.project" \
             --format '{{.ID}} {{.Label "com.docker.compose.project"}}' \
             | awk -v p="$DSW_PROJECT_PREFIX-" 'index($2, p) == 1 {print $1}')"
         if [ -n "$ids" ]; then
