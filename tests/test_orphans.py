@@ -33,7 +33,8 @@ goal = [22.0, 6.0]
 
 
 def _children(pid: int) -> set[int]:
-    """Pids of the live children of ``pid`` (every thread's)."""
+    """Pids of the world and agent processes among the children of ``pid`` (every thread's;
+    a short-lived helper a library might start is not one of them)."""
     out: set[int] = set()
     try:
         for tid in os.listdir(f"/proc/{pid}/task"):
@@ -41,7 +42,15 @@ def _children(pid: int) -> set[int]:
                 out.update(int(c) for c in fh.read().split())
     except (FileNotFoundError, ProcessLookupError):
         pass
-    return out
+    return {c for c in out if _command(c)[2:4] in (["swarm", "world"], ["swarm", "agent"])}
+
+
+def _command(pid: int) -> list[str]:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return [a.decode() for a in fh.read().split(b"\0") if a]
+    except (FileNotFoundError, ProcessLookupError):
+        return []
 
 
 def _alive(pid: int) -> bool:
