@@ -37,6 +37,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,9 +52,13 @@ from swarm.wire import messages as m
 from world.physics import World
 from world.record import build_record
 
+if TYPE_CHECKING:
+    from swarm.results.stream import RunStream
+
 __all__ = ["WorldConfig", "WorldProcess", "serve"]
 
 _EPS = 1e-9
+_RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
 
 
 @dataclass(frozen=True)
@@ -124,6 +129,7 @@ class _Agent:
     last_wall: float = math.nan  # wall time of the last command
     token_seen: bool = False
     arrival_time: float | None = None
+    end_time: float | None = None  # when its status became final [s, simulated]
     reason: str | None = None
     planned: NDArray[np.float64] | None = None
     planned_length: float | None = None
@@ -180,6 +186,9 @@ class WorldProcess:
         self._started_wall = time.monotonic()
         self._ended_wall: float | None = None
         self._map_bytes = m.encode(m.MapData.from_grid(config.grid))
+        self.stream: RunStream | None = None  # the run folder written as the run goes
+        self._relayed: dict[str, bytes] = {}  # plans relayed to observers (swarm view)
+        self._relayed_at = clock()
 
     # ------------------------------------------------------------------ properties
     @property
@@ -198,6 +207,7 @@ class WorldProcess:
         now = self.clock()
         self._read_commands(now)
         self._read_plans()
+        self._relay_plans(now)
         self._read_liveliness()
         self._read_control()
         self._serve_maps()
@@ -272,6 +282,20 @@ class WorldProcess:
             if isinstance(msg, m.Plan) and msg.id in self.agents:
                 self.agents[msg.id].planned = np.array(msg.waypoints)
                 self.agents[msg.id].planned_length = msg.length
+                self._relayed[msg.id] = item.payload
+                self.transport.publish(
+                    keys.relayed_plan_key(self.config.name, msg.id), item.payload
+                )
+                if self.stream is not None:
+                    goal = self.agents[msg.id].request.goal
+                    self.stream.plan(self.time, msg.id, msg.waypoints, goal)
+
+    def _relay_plans(self, now: float) -> None:
+        """Repeat every accepted plan for observers that joined later (every few seconds)."""
+        if self._relayed and now - self._relayed_at >= _RELAY_EVERY:
+            self._relayed_at = now
+            for agent_id, payload in self._relayed.items():
+                self.transport.publish(keys.relayed_plan_key(self.config.name, agent_id), payload)
 
     def _read_liveliness(self) -> None:
         prefix = keys.alive_key(self.config.name, "")
@@ -395,6 +419,7 @@ class WorldProcess:
         req = m.SpawnRequest(agent_id, spec.start, spec.goal, spec.radius, spec.max_speed, "")
         a = _Agent(agent_id, req, self.tick, self.time, status="lost")
         a.reason = "its process never asked for a body"
+        a.end_time = self.time
         self.agents[agent_id] = a
         self._event("lost", agent_id, a.reason)
 
@@ -485,6 +510,11 @@ class WorldProcess:
             idx = self._index.setdefault(agent_id, len(self._index))
             p, v = st.positions[k], st.velocities[k]
             self._rows.append(np.array([st.time, idx, p[0], p[1], v[0], v[1]]))
+        if self.stream is not None:  # swarm/results/stream.py: flushed as it goes
+            status = [self.agents[i].status if i in self.agents else "running" for i in st.ids]
+            self.stream.state(msg, status, self.world.contact_points)
+            if self.stream.due(now):
+                self.stream.checkpoint(build_record(self, trajectories=False))
 
     def _beat(self, now: float) -> None:
         """Repeat the last state while waiting, so late joiners and lost samples recover."""
@@ -522,6 +552,7 @@ class WorldProcess:
     ) -> None:
         a.status = status
         a.reason = reason
+        a.end_time = self.time
         if a.id in self.world and not self.world.is_parked(a.id):
             self.world.park(a.id)
         self._event(event, a.id, reason or "")
@@ -529,6 +560,8 @@ class WorldProcess:
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
         self.transport.publish(keys.events_key(self.config.name), m.encode(ev))
+        if self.stream is not None:
+            self.stream.event(ev)
 
     def _end(self, reason: str, announce: bool = True) -> None:
         if self.finished:
@@ -536,6 +569,7 @@ class WorldProcess:
         for a in self._running():  # still driving when the run ended, for whatever reason
             a.status = "timeout"
             a.reason = reason
+            a.end_time = self.time
         for _req, q in self._pending:
             q.reply(m.encode(m.SpawnReply(_req.id, False, "the run has ended")))
         self._pending = []
