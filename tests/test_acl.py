@@ -4,10 +4,11 @@ impersonate the world.
 A real ``swarm router`` with that file and a password dictionary; a world with the ``world``
 user and two agents with the ``robot`` user. While they run, the test's own session, logged in
 as ``robot``, keeps spoofing the world: states with a body of its own, an ``ended`` event, a
-``Control("end")``, the world's liveliness token (of a world name nobody uses) and a spawn
-queryable. An observer (also ``robot``) must see none of it, the agents arrive and the world
-runs on. Then the same spoofs with the ``world`` user do get through: the observer would have
-seen them.
+``Control("end")``, the world's liveliness token (of a world name nobody uses), a spawn
+queryable and a plan relayed as the world relays them to ``swarm view``. An observer (also
+``robot``; the relayed plans through a ``world`` session, as a trusted view would watch them)
+must see none of it, the agents arrive and the world runs on. Then the same spoofs with the
+``world`` user do get through: the observer would have seen them.
 """
 
 from __future__ import annotations
@@ -54,6 +55,8 @@ class Spoofer:
         self.t.publish(keys.state_key(W), m.encode(fake))
         self.t.publish(keys.events_key(W), m.encode(m.Event("ended", 0.0, 0, "", "SPOOF")))
         self.t.publish(keys.control_key(W), m.encode(m.Control("end", "SPOOF")))
+        fake_plan = m.Plan("spoof", np.array([[1.0, 1.0], [2.0, 2.0]]), 1.4)
+        self.t.publish(keys.relayed_plan_key(W, "spoof"), m.encode(fake_plan))
         for q in self.spawn.drain():
             q.reply(m.encode(m.SpawnReply("a1", False, "SPOOF")))
 
@@ -61,8 +64,10 @@ class Spoofer:
 class Observer:
     """What an agent would receive: states, events, the ghost world's token."""
 
-    def __init__(self, transport: ZenohTransport) -> None:
+    def __init__(self, transport: ZenohTransport, viewer: ZenohTransport) -> None:
         self.t = transport
+        self.viewer = viewer
+        self._paths = viewer.subscribe(keys.relayed_plan_wildcard(W), capacity=1024)
         self._states = transport.subscribe(keys.state_key(W), capacity=1024)
         self._events = transport.subscribe(keys.events_key(W), capacity=1024)
         self._ghost = transport.subscribe_liveliness(keys.world_alive_key(GHOST), history=True)
@@ -81,6 +86,10 @@ class Observer:
             if isinstance(ev, m.Event) and ev.detail == "SPOOF":
                 self.spoofed.append("event")
         self.spoofed += ["token" for c in self._ghost.drain() if c.alive]
+        for item in self._paths.drain():
+            plan = m.decode(item.payload)
+            if isinstance(plan, m.Plan) and plan.id == "spoof":
+                self.spoofed.append("plan")
 
 
 @pytest.fixture
@@ -114,8 +123,8 @@ def test_agent_credentials_cannot_impersonate_the_world(
         env=creds("world"),
     )  # fmt: skip
     spoof = Spoofer(_session(ep, "robot"))
-    observer = Observer(_session(ep, "robot"))
-    sessions += [spoof.t, observer.t]
+    observer = Observer(_session(ep, "robot"), _session(ep, "world"))
+    sessions += [spoof.t, observer.t, observer.viewer]
     agents = {}
     for aid, y in (("a1", 3), ("a2", 6)):
         agents[aid] = procs.start(
@@ -143,7 +152,7 @@ def test_agent_credentials_cannot_impersonate_the_world(
     def seen() -> bool:
         honest.send(0)
         observer.pump()
-        return {"state", "event", "token"} <= set(observer.spoofed)
+        return {"state", "event", "token", "plan"} <= set(observer.spoofed)
 
     wait_for(seen, 30, "spoofs from world credentials to reach the observer")
     world.wait(TIMEOUT)  # the world did obey that end
