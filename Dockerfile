@@ -12,6 +12,7 @@
 ARG BASE=python:3.11-slim
 
 FROM ${BASE} AS install
+LABEL org.dipole-swarm.stage=install
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 COPY docker/wheels/ /wheels/
 COPY pyproject.toml README.md LICENSE /src/
@@ -29,6 +30,7 @@ COPY world ./world
 RUN /opt/swarm/bin/pip install $(cat /pip-src) --no-deps .
 
 FROM ${BASE}
+LABEL org.dipole-swarm.stage=image
 ENV PYTHONUNBUFFERED=1 \
     PATH=/opt/swarm/bin:$PATH \
     NUMBA_CACHE_DIR=/opt/numba-cache \

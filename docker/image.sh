@@ -78,7 +78,16 @@ if [ -z "${BASE:-}" ]; then
 fi
 wheelhouse
 log "docker build $IMAGE from $BASE (no network)"
-# The classic builder where the buildx plugin is missing (Debian's docker.io has none).
-docker buildx version >/dev/null 2>&1 || export DOCKER_BUILDKIT=0
-docker build --quiet --network none --build-arg "BASE=$BASE" -t "$IMAGE" . >/dev/null
+# The classic builder where the buildx plugin is missing (Debian's docker.io has none). It
+# keeps the install stage of every earlier build as an untagged image (about 1 GB each): the
+# newest one is tagged (the next build's cache) and the untagged ones of ours are removed.
+if docker buildx version >/dev/null 2>&1; then
+    docker build --quiet --network none --build-arg "BASE=$BASE" -t "$IMAGE" . >/dev/null
+else
+    export DOCKER_BUILDKIT=0
+    docker build --quiet --network none --build-arg "BASE=$BASE" --target install \
+        -t "${IMAGE%%:*}-install:latest" . >/dev/null
+    docker build --quiet --network none --build-arg "BASE=$BASE" -t "$IMAGE" . >/dev/null
+fi
+docker image prune --force --filter label=org.dipole-swarm.stage >/dev/null
 log "built $IMAGE ($(docker image inspect --format '{{.Size}}' "$IMAGE" | awk '{printf "%.0f MB", $1/1e6}'))"
