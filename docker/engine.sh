@@ -74,6 +74,9 @@ start() {
         fi
     fi
     mkdir -p "$STATE" "$DSW_CACHE/docker"
+    # dockerd leaves its bridge behind when it stops: remove it then if it is ours.
+    rm -f "$STATE/bridge-made"
+    ip link show docker0 >/dev/null 2>&1 || touch "$STATE/bridge-made"
     log "starting dockerd (data in $DSW_CACHE/docker, log $STATE/dockerd.log)"
     # setsid: the daemon is not in the caller's process group, so a Ctrl-C reaches our
     # cleanup (which stops it by pid), not the daemon half-way through a container start.
@@ -114,12 +117,20 @@ stop() {
     kill -0 "$pid" 2>/dev/null || return 0
     log "stopping the dockerd we started (pid $pid)"
     kill -TERM "$pid"
-    for _ in $(seq 1 60); do
-        kill -0 "$pid" 2>/dev/null || return 0
+    local i
+    for i in $(seq 1 60); do
+        kill -0 "$pid" 2>/dev/null || break
         sleep 0.5
     done
-    log "dockerd $pid did not stop in 30 s; killing it"
-    kill -KILL "$pid" 2>/dev/null || true
+    if [ "$i" = 60 ] && kill -0 "$pid" 2>/dev/null; then
+        log "dockerd $pid did not stop in 30 s; killing it"
+        kill -KILL "$pid" 2>/dev/null || true
+        sleep 1
+    fi
+    if [ -f "$STATE/bridge-made" ]; then
+        rm -f "$STATE/bridge-made"
+        ip link delete docker0 2>/dev/null || true
+    fi
 }
 
 compose_v2() {
