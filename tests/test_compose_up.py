@@ -256,8 +256,10 @@ def _slots(project: Project, service: str, n: int) -> dict[str, str]:
     def claimed() -> bool:
         for c in project.containers(service):
             for line in project.logs(c).splitlines():
-                if line.startswith("swarm agent: slot "):
-                    out[line.split()[3]] = c
+                # a log line: "HH:MM:SS.mmm INFO swarm.agent.slots: swarm agent: slot ID (...)"
+                _, found, rest = line.partition("swarm agent: slot ")
+                if found and " refused " not in rest:
+                    out[rest.split()[0]] = c
         return len(out) >= n
 
     wait_until(claimed, RUN_TIMEOUT, f"{n} {service} replicas to claim their slots")

@@ -9,6 +9,7 @@ Options given explicitly win over the scenario's agent.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import signal
@@ -21,6 +22,8 @@ if TYPE_CHECKING:
     from swarm.scenario.spec import AgentSpec
 
 __all__ = ["main", "register"]
+
+log = logging.getLogger(__name__)
 
 DEFAULT_RADIUS = 0.3
 DEFAULT_MAX_SPEED = 1.0
@@ -35,6 +38,7 @@ def _pair(text: str) -> tuple[float, float]:
 
 def register(subparsers: Any) -> None:
     """Add ``swarm agent`` to ``subparsers``."""
+    from swarm.cli.helptext import controller_help
     from swarm.cli.options import add_name_argument, add_zenoh_arguments
 
     p = subparsers.add_parser(
@@ -56,11 +60,15 @@ def register(subparsers: Any) -> None:
         "--max-speed", type=float, default=None, help=f"speed limit [m/s] ({DEFAULT_MAX_SPEED})"
     )
     p.add_argument(
-        "--controller", default="", help="controller name (default: the world's scenario choice)"
+        "--controller", default="", help=controller_help("the world's, else dipole-flow")
     )
     add_name_argument(p)
     p.add_argument(
-        "--connect-timeout", type=float, default=30.0, help="give up finding the world after S s"
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="give up finding the world (or its router) after S s, exit 3 (30)",
     )
     p.add_argument(
         "--world-gone-timeout",
@@ -93,11 +101,13 @@ def register(subparsers: Any) -> None:
         help="seconds each claim step watches the other processes' claims (1.0)",
     )
     net = p.add_argument_group("network impairment (what this agent receives)")
-    net.add_argument("--net-delay", type=float, default=0.0, metavar="MS", help="delay [ms]")
+    net.add_argument("--net-delay", type=float, default=0.0, metavar="MS", help="delay [ms] (0)")
     net.add_argument(
-        "--net-jitter", type=float, default=0.0, metavar="MS", help="uniform jitter [ms]"
+        "--net-jitter", type=float, default=0.0, metavar="MS", help="uniform jitter [ms] (0)"
     )
-    net.add_argument("--net-loss", type=float, default=0.0, metavar="P", help="loss probability")
+    net.add_argument(
+        "--net-loss", type=float, default=0.0, metavar="P", help="loss probability (0)"
+    )
     net.add_argument("--seed", type=int, default=0, help="seed of the impairment (0)")
     p.add_argument(
         "--no-compensation",
@@ -193,7 +203,7 @@ def main(args: argparse.Namespace) -> int:
     import sys
 
     from swarm.agent.process import AgentProcess, run_agent
-    from swarm.cli.options import zenoh_options
+    from swarm.cli.options import describe_session, zenoh_options
     from swarm.transport.base import Transport
     from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
     from swarm.transport.zenoh import RouterUnreachable, open_transport
@@ -221,6 +231,11 @@ def main(args: argparse.Namespace) -> int:
         if slot != "auto":
             pick_slot(scenario, slot)
     options = zenoh_options(args)
+    who = args.id or (f"slot {slot} of {args.scenario}" if scenario else f"agent-{os.getpid()}")
+    where = describe_session(options, "agent")
+    log.info(
+        f"agent {who}: waiting for world {args.name!r} ({where}), up to {args.connect_timeout:g} s"
+    )
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: object) -> None:
