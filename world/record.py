@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +38,7 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
             reason=a.reason,
             replans=a.replans,
             planning_s=a.planning_s,
+            host=a.request.host or None,
         )
         if a.arrival_time is not None:
             o.time_to_goal = a.arrival_time - a.spawn_time
@@ -101,4 +103,5 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
         agent_ids=ids,
         planned_paths={a.id: a.planned for a in p.agents.values() if a.planned is not None},
         extra=extra,
+        host=socket.gethostname(),
     )

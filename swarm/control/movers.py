@@ -17,8 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.control.safety import closing_speed_bound
+from swarm.control.state import AgentState
 
-__all__ = ["inverse_bound", "noncooperative_radii"]
+__all__ = ["as_seen_by", "inverse_bound", "noncooperative_radii"]
 
 FloatArray = NDArray[np.float64]
 
@@ -68,3 +69,24 @@ def noncooperative_radii(
     share = inverse_bound(want, accel, t)  # the reciprocal half-gap that gives this bound
     out[k] = np.maximum(out[k], dist[k] - radius - margin - 2.0 * share)
     return out
+
+
+def as_seen_by(
+    controller: object,
+    me: AgentState,
+    peer_positions: FloatArray,
+    peer_velocities: FloatArray,
+    peer_radii: FloatArray,
+    movers: list[bool],
+    period: FloatArray,
+) -> FloatArray:
+    """:func:`noncooperative_radii` with the braking deceleration and robot margin of
+    ``controller``'s parameters (``brake_accel``, ``safety_margin``; 2.0 m/s^2 and 0.05 m for a
+    controller without them, e.g. ORCA) for the agent ``me``."""
+    params = getattr(controller, "params", None)
+    return noncooperative_radii(
+        np.asarray(me.position, dtype=np.float64), me.radius, peer_positions, peer_velocities,
+        peer_radii, np.asarray(movers, dtype=bool),
+        accel=float(getattr(params, "brake_accel", 2.0)), period=period,
+        margin=float(getattr(params, "safety_margin", 0.05)),
+    )  # fmt: skip

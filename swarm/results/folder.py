@@ -116,7 +116,7 @@ def load_record(out: Path) -> RunRecord:
             path_length=a.get("path_length") or 0.0,
             planned_length=a.get("planned_length"), collisions=a.get("collisions", 0),
             reason=a.get("reason"), replans=a.get("replans", 0),
-            planning_s=a.get("planning_s", 0.0),
+            planning_s=a.get("planning_s", 0.0), host=a.get("host"),
         )
         for a in rep["agents"]
     ]  # fmt: skip
@@ -143,7 +143,8 @@ def load_record(out: Path) -> RunRecord:
         collisions_agent_mover=col.get("agent_mover", 0),
         min_separation=rep["min_separation"] if rep["min_separation"] is not None else np.inf,
         trajectories=np.array(rows) if rows else np.zeros((0, 6)), agent_ids=ids,
-        planned_paths=paths, extra=extra, complete=bool(rep.get("complete", True)),
+        planned_paths=paths, extra=extra, host=rep.get("host"),
+        complete=bool(rep.get("complete", True)),
         incomplete_reason=str(rep.get("incomplete_reason") or ""),
     )  # fmt: skip
 

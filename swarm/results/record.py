@@ -43,6 +43,7 @@ class AgentOutcome:
     reason: str | None = None  # why it failed / was refused / was lost
     replans: int = 0  # plans after the first (map changes that touched its path)
     planning_s: float = 0.0  # [s, agent CPU] spent planning, first plan included
+    host: str | None = None  # name of the host its process ran on (None: unknown)
 
     @property
     def arrived(self) -> bool:
@@ -75,6 +76,7 @@ class RunRecord:
     agent_ids: list[str] = field(default_factory=list)
     planned_paths: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     extra: dict[str, object] = field(default_factory=dict)
+    host: str | None = None  # name of the host the world ran on
     complete: bool = True
     incomplete_reason: str = ""
 

@@ -114,6 +114,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
                 "reason": a.reason,
                 "replans": int(a.replans),
                 "planning_s": float(a.planning_s),
+                "host": a.host,
             }
         )
     extra: dict[str, object] = {}
@@ -145,6 +146,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
         "path_ratio": float(np.mean(ratios)) if ratios else None,
         "statuses": statuses,
         "reasons": {a.id: a.reason for a in record.agents if not a.arrived and a.reason},
+        "host": record.host,
         "extra": extra,
         "complete": bool(record.complete),
         **({"incomplete_reason": record.incomplete_reason} if not record.complete else {}),
