@@ -135,4 +135,6 @@ def test_head_on_with_skewed_clocks_and_delay_arrives_without_contact(
     assert world.wait(TIMEOUT) == 0
     rep = json.loads((out / "report.json").read_text())
     assert {a["id"]: a["status"] for a in rep["agents"]} == {"a1": "arrived", "a2": "arrived"}
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}, rep["collisions"]
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}, rep[
+        "collisions"
+    ]

@@ -125,7 +125,7 @@ def _all_arrived(
     assert project.wait_exit(world, RUN_TIMEOUT) == 0, project.logs(world)
     rep = _report(run)
     assert rep["arrived"] == rep["total"] == n, rep["statuses"]
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}
     assert rep["host"] == _hostname(world)
     hosts = {_hostname(c) for svc in agents for c in project.containers(svc)}
     assert {a["host"] for a in rep["agents"]} == hosts and len(hosts) == n
@@ -345,7 +345,7 @@ def test_faults_with_container_operations(clis: dict[str, list[str]], subnets: S
     rep = _report(folder / "runs" / "faults")
     status = {a["id"]: a["status"] for a in rep["agents"]}
     assert status == {**{i: "arrived" for i in others}, kill: "lost", pause: "lost", cut: "lost"}
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}
     for i in ids:  # re-spawned where they were at the restart, not at the scenario's start
         start = rep["extra"]["starts"][i]
         assert start[0] > 2.3 and abs(start[0] - before[i][0]) < 3.0, (i, start, before[i])

@@ -133,7 +133,7 @@ def _victim_lost_the_others_arrived(world: subprocess.Popen[str], out: Path, pro
     rep = _report(out)
     status = {a["id"]: a["status"] for a in rep["agents"]}
     assert status == {"a1": "arrived", "a2": "arrived", "v": "lost"}
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}
     _all_gone(procs)
 
 

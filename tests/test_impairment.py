@@ -162,7 +162,9 @@ def test_realtime_four_agents_with_delay_jitter_loss(tmp_path: Path, procs: Proc
     run = procs.swarm("run", str(sc), "--out", str(out), "--seed", "4", "--no-progress")
     assert run.wait(180) == 0, run.stderr.read() if run.stderr else ""
     rep = json.loads((out / "report.json").read_text())
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}, rep["collisions"]
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}, rep[
+        "collisions"
+    ]
     assert rep["arrived"] == 4, [(a["id"], a["status"]) for a in rep["agents"]]
     logs = "".join((out / "logs" / f"a{k}.log").read_text() for k in range(1, 5))
     lost = [int(x.split("lost ")[1].split()[0]) for x in logs.splitlines() if "impairment" in x]
@@ -184,7 +186,9 @@ def test_sixteen_circle_and_corridor_swap_impaired_realtime(
                       "--net-loss", "0.1", "--no-progress")  # fmt: skip
     assert run.wait(600) == 0, run.stderr.read() if run.stderr else ""
     rep = json.loads((out / "report.json").read_text())
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}, rep["collisions"]
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}, rep[
+        "collisions"
+    ]
     assert rep["arrived"] == rep["total"], [(a["id"], a["status"]) for a in rep["agents"]]
 
 

@@ -354,7 +354,7 @@ def test_swarm_edit_from_another_host_makes_remote_agents_replan(tmp_path: Path,
     rep = json.loads((out / "report.json").read_text())
     assert {a["status"] for a in rep["agents"]} == {"arrived"}, rep["agents"]
     assert all(a["replans"] >= 1 for a in rep["agents"]), rep["agents"]
-    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}
     assert rep["extra"]["map_version"] == 1
     for aid, path in rep["extra"]["planned_paths"].items():
         p = np.array(path)

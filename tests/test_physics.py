@@ -118,7 +118,7 @@ def test_head_on_contact_is_one_episode_then_two() -> None:
     world.add_agent("b", (8.0, 5.0), 0.3, 1.0)
     world.set_commands(["a", "b"], [[1.0, 0.0], [-1.0, 0.0]])
     world.step(300)  # they meet after about 1.9 s and keep pushing for about 1 s
-    assert world.collisions == {"agent_agent": 1, "agent_obstacle": 0}
+    assert world.collisions == {"agent_agent": 1, "agent_obstacle": 0, "agent_mover": 0}
     assert world.agent_collisions("a") == 1 and world.agent_collisions("b") == 1
     assert world.min_separation <= 1e-3
     assert world.min_separation > -0.02  # at most about v * dt of overlap
@@ -131,7 +131,7 @@ def test_head_on_contact_is_one_episode_then_two() -> None:
     assert world.collisions["agent_agent"] == 1
     world.set_commands(["a", "b"], [[1.0, 0.0], [-1.0, 0.0]])
     world.step(200)
-    assert world.collisions == {"agent_agent": 2, "agent_obstacle": 0}
+    assert world.collisions == {"agent_agent": 2, "agent_obstacle": 0, "agent_mover": 0}
     assert world.agent_collisions("a") == 2
 
 
@@ -144,7 +144,7 @@ def test_wall_contact_counts_once_and_holds(kind: str) -> None:
     for _ in range(600):
         world.step()
         max_x = max(max_x, float(position(world, "a")[0] - shift[0]))
-    assert world.collisions == {"agent_agent": 0, "agent_obstacle": 1}
+    assert world.collisions == {"agent_agent": 0, "agent_obstacle": 1, "agent_mover": 0}
     assert world.agent_collisions("a") == 1
     assert max_x <= 15.0 - 0.3 + 0.01  # the disc never sinks more than 1 cm into the wall
     assert position(world, "a")[1] - shift[1] > 6.0  # friction 0: it slid along (lazy-small:
@@ -399,7 +399,7 @@ def test_far_wall_at_max_speed_is_hit_once_and_holds(max_speed: float) -> None:
         world.step()
         max_x = max(max_x, float(position(world, "a")[0]))
         max_shapes = max(max_shapes, world.static_shape_count)
-    assert world.collisions == {"agent_agent": 0, "agent_obstacle": 1}
+    assert world.collisions == {"agent_agent": 0, "agent_obstacle": 1, "agent_mover": 0}
     assert max_x <= 300.0 - 0.3 + max_speed * world.dt  # sinks at most one step's travel
     assert position(world, "a")[0] == pytest.approx(299.7, abs=5e-3)  # pressed on the wall
     assert (world.active_obstacle_boxes()[:, 0] == 300.0).any()
