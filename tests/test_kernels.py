@@ -1,29 +1,79 @@
-"""Every compiled kernel against its numpy reference, on random inputs.
+"""Every compiled kernel against its numpy reference, on random inputs, in both builds.
 
 The pairs (``docs/architecture.md``): :mod:`swarm.control.fields_numba` against
 :mod:`swarm.control.static_field` and :mod:`swarm.control.dipole_field`;
 :mod:`swarm.control.safety_numba` against :mod:`swarm.control.safety`; the neighbour selection
-against a plain numpy filter.
+(:mod:`swarm.control.neighbours_numba`) against a plain numpy filter; the distance transform
+(:mod:`swarm.core.edt_numba`) against ``scipy.ndimage``, bit for bit. Each twin runs twice: as
+numba JIT code and from the ahead-of-time native build (:mod:`swarm.core.native`, built here
+if missing), which must also agree with the JIT bit for bit (the dipole-flow results depend on
+it). The Theta* kernel has no numpy reference: its native build must plan the same paths.
 """
 
 from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from swarm.control.dipole_field import extended_pair_forces
-from swarm.control.fields_numba import flow_at, obstacle_repulsion_at, pair_force_sum
-from swarm.control.neighbours import near_arrays
 from swarm.control.params import DipoleFlowParams
 from swarm.control.safety import filter_velocity, half_plane_qp, obstacle_constraints
-from swarm.control.safety_numba import (
-    filter_velocity_kernel,
-    half_plane_qp_kernel,
-    obstacle_constraints_kernel,
-)
 from swarm.control.state import AgentState, Neighbours
 from swarm.control.static_field import FlowField, ObstacleField
+from swarm.core import native
 from swarm.core.grid import OccupancyGrid
+
+_KERNELS = {
+    "swarm.control.fields_numba": ("flow_at", "obstacle_repulsion_at", "pair_force_sum"),
+    "swarm.control.safety_numba": (
+        "filter_velocity_kernel", "half_plane_qp_kernel", "obstacle_constraints_kernel",
+    ),
+    "swarm.control.neighbours_numba": ("select_peers",),
+    "swarm.core.edt_numba": ("edt_squared",),
+    "swarm.planning.thetastar_numba": ("theta_star_search",),
+}  # fmt: skip
+
+
+@pytest.fixture(scope="session")
+def native_build() -> Path:
+    """The current native build (built now when missing; a failed build fails the tests)."""
+    from swarm.runtime.native_build import build_native
+
+    path = build_native()
+    assert path is not None, "the native kernels could not be built (reason on stderr)"
+    return path
+
+
+@pytest.fixture(params=["jit", "native"])
+def k(request: pytest.FixtureRequest) -> SimpleNamespace:
+    """Every kernel of one build: the numba JIT twins, or the native build's entry points."""
+    out = SimpleNamespace()
+    for module, names in _KERNELS.items():
+        for name in names:
+            if request.param == "jit":
+                fn = getattr(importlib.import_module(module), name)
+            else:
+                request.getfixturevalue("native_build")
+                fn = native.native_kernel(module, name)
+                assert fn is not None, f"{name} is not in the native build"
+            setattr(out, name, fn)
+    return out
+
+
+def near_arrays(
+    k: SimpleNamespace, me: AgentState, peers: Neighbours, radius: float, *, extrapolate: bool
+) -> np.ndarray:
+    """:func:`swarm.control.neighbours.near_arrays`' positions, on the kernel of build ``k``."""
+    own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
+    px, py = float(me.position[0]), float(me.position[1])
+    _idx, pos = k.select_peers(
+        peers.positions, peers.velocities, peers.radii, peers.ages, own, px, py, radius, extrapolate
+    )
+    return pos
 
 
 def _clutter(seed: int) -> OccupancyGrid:
@@ -37,7 +87,7 @@ def _clutter(seed: int) -> OccupancyGrid:
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_compiled_flow_and_obstacle_field_equal_numpy(seed: int) -> None:
+def test_compiled_flow_and_obstacle_field_equal_numpy(k: SimpleNamespace, seed: int) -> None:
     rng = np.random.default_rng(seed)
     grid = _clutter(seed)
     wp = rng.uniform([-1, 0.5], [11, 8.5], (int(rng.integers(2, 7)), 2))
@@ -47,37 +97,37 @@ def test_compiled_flow_and_obstacle_field_equal_numpy(seed: int) -> None:
         for q in rng.uniform([-2, 0], [12, 9], (40, 2)):
             lo = int(rng.integers(0, f.n_segments))
             hi = lo + int(rng.integers(1, 3))
-            fx, fy, k = flow_at(
+            fx, fy, seg = k.flow_at(
                 f.starts, f.directions, f.lengths, 1.5, 1.0, clamp, q[0], q[1], lo, hi
             )
             ref = f(q, progress=lo, horizon=hi - lo)[0]
             i, _ = f.nearest_segment(q, progress=lo, horizon=hi - lo)
             np.testing.assert_allclose([fx, fy], ref, atol=1e-12)
-            assert k == i[0]
+            assert seg == i[0]
             ox, oy = grid.origin
-            fr = obstacle_repulsion_at(
+            fr = k.obstacle_repulsion_at(
                 obs.stack, ox, oy, grid.resolution, q[0], q[1], 0.02, 1.0, 0.1
             )
             np.testing.assert_allclose(fr, obs(q)[0], atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_compiled_pair_sum_equals_the_numpy_pair_terms(seed: int) -> None:
+def test_compiled_pair_sum_equals_the_numpy_pair_terms(k: SimpleNamespace, seed: int) -> None:
     rng = np.random.default_rng(seed)
     grid = _clutter(seed)
     flags = {
         k: bool(rng.integers(0, 2))
         for k in ("bounded_near_field", "no_attraction", "see_stationary", "pass_on_right")
     }
-    k = 9
-    vel = rng.uniform(-1, 1, (k, 2))
+    n = 9
+    vel = rng.uniform(-1, 1, (n, 2))
     vel[:3] *= 0.01  # stationary peers (the passing-side rule)
     near = Neighbours(
-        tuple(f"p{i}" for i in range(k)),
-        rng.uniform([1, 2], [7, 7], (k, 2)),
+        tuple(f"p{i}" for i in range(n)),
+        rng.uniform([1, 2], [7, 7], (n, 2)),
         vel,
-        rng.uniform(0.2, 0.4, k),
-        np.zeros(k),
+        rng.uniform(0.2, 0.4, n),
+        np.zeros(n),
     )
     pk, mk = rng.uniform([2, 3], [5, 5]), rng.uniform(-1, 1, 2)
     heading = np.array([np.cos(seed), np.sin(seed)])
@@ -91,7 +141,7 @@ def test_compiled_pair_sum_equals_the_numpy_pair_terms(seed: int) -> None:
         safety_margin=p.safety_margin, obstacle_margin=p.obstacle_margin,
     ).sum(axis=0)  # fmt: skip
     ox, oy = grid.origin
-    fast = pair_force_sum(
+    fast = k.pair_force_sum(
         pk[0], pk[1], mk[0], mk[1], 0.3, near.positions, near.velocities, near.radii,
         near.velocities, p.rho, p.bounded_near_field, p.no_attraction, p.see_stationary,
         p.gap_gain, p.gap_influence, p.pass_on_right, p.pass_gain, heading[0], heading[1],
@@ -101,7 +151,7 @@ def test_compiled_pair_sum_equals_the_numpy_pair_terms(seed: int) -> None:
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
+def test_compiled_safety_filter_equals_numpy(k: SimpleNamespace, seed: int) -> None:
     rng = np.random.default_rng(seed)
     grid = _clutter(seed)
     occ = np.ascontiguousarray(grid.occupied)
@@ -109,13 +159,13 @@ def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
         p = rng.uniform([-1, 0.5], [11, 8.5])
         d_ref, n_ref = obstacle_constraints(grid, p, 1.1)
         ox, oy = grid.origin
-        d, n = obstacle_constraints_kernel(occ, ox, oy, grid.resolution, p[0], p[1], 1.1, 8)
+        d, n = k.obstacle_constraints_kernel(occ, ox, oy, grid.resolution, p[0], p[1], 1.1, 8)
         np.testing.assert_allclose(d, d_ref, atol=1e-12)
         np.testing.assert_allclose(n, n_ref, atol=1e-12)
-        k = int(rng.integers(0, 8))
-        pp = p + rng.uniform(-1.5, 1.5, (k, 2))
-        pr = rng.uniform(0.2, 0.4, k)
-        pt = rng.uniform(0.05, 0.2, k)
+        kp = int(rng.integers(0, 8))
+        pp = p + rng.uniform(-1.5, 1.5, (kp, 2))
+        pr = rng.uniform(0.2, 0.4, kp)
+        pt = rng.uniform(0.05, 0.2, kp)
         v_des = rng.uniform(-1.5, 1.5, 2)
         v0 = rng.uniform(-1, 1, 2)
         window = float(rng.choice([0.0, 0.15]))
@@ -124,7 +174,7 @@ def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
             obstacle_gaps=d_ref - 0.3, obstacle_normals=n_ref, obstacle_period=0.05,
             accel=2.5, margin=0.04, obstacle_margin=0.03, velocity=v0, window=window or None,
         )  # fmt: skip
-        fast = filter_velocity_kernel(
+        fast = k.filter_velocity_kernel(
             v_des[0], v_des[1], p[0], p[1], 0.3, 1.2, pp, pr, pt, d - 0.3, n, 0.05,
             2.5, 0.04, 0.03, 3.0, v0[0], v0[1], window,
         )  # fmt: skip
@@ -133,17 +183,19 @@ def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("extrapolate", [False, True])
-def test_neighbour_selection_equals_a_numpy_filter(seed: int, extrapolate: bool) -> None:
+def test_neighbour_selection_equals_a_numpy_filter(
+    k: SimpleNamespace, seed: int, extrapolate: bool
+) -> None:
     rng = np.random.default_rng(seed)
-    k = 30
-    pos = rng.uniform(-6, 6, (k, 2))
-    vel = rng.uniform(-1, 1, (k, 2))
-    ages = rng.uniform(-0.5, 2.0, k)
+    n = 30
+    pos = rng.uniform(-6, 6, (n, 2))
+    vel = rng.uniform(-1, 1, (n, 2))
+    ages = rng.uniform(-0.5, 2.0, n)
     pos[:3] = np.nan  # dropped
-    ids = (*(f"p{i}" for i in range(k - 1)), "me")  # the last one is the agent itself
-    peers = Neighbours(ids, pos, vel, rng.uniform(0.2, 0.4, k), ages)
+    ids = (*(f"p{i}" for i in range(n - 1)), "me")  # the last one is the agent itself
+    peers = Neighbours(ids, pos, vel, rng.uniform(0.2, 0.4, n), ages)
     me = AgentState("me", np.zeros(2), np.zeros(2), 0.3, 1.0, np.ones(2))
-    got, *_ = near_arrays(me, peers, 4.0, extrapolate=extrapolate)
+    got = near_arrays(k, me, peers, 4.0, extrapolate=extrapolate)
     a = np.maximum(ages, 0.0)[:, None] if extrapolate else 0.0
     moved = pos + vel * a
     keep = np.isfinite(moved).all(axis=1) & (np.hypot(*moved.T) <= 4.0)
@@ -152,15 +204,100 @@ def test_neighbour_selection_equals_a_numpy_filter(seed: int, extrapolate: bool)
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_compiled_half_plane_qp_equals_numpy(seed: int) -> None:
+def test_compiled_half_plane_qp_equals_numpy(k: SimpleNamespace, seed: int) -> None:
     rng = np.random.default_rng(seed)
     for _ in range(50):
-        k = int(rng.integers(0, 7))
-        ang = rng.uniform(0, 2 * np.pi, k)
+        m = int(rng.integers(0, 7))
+        ang = rng.uniform(0, 2 * np.pi, m)
         n = np.column_stack([np.cos(ang), np.sin(ang)])
-        b = rng.uniform(-0.5, 1.0, k)
-        hard = rng.random(k) < 0.3
+        b = rng.uniform(-0.5, 1.0, m)
+        hard = rng.random(m) < 0.3
         v = rng.uniform(-1.5, 1.5, 2)
         ref = half_plane_qp(v, n, b, hard)
-        fast = half_plane_qp_kernel(v[0], v[1], n, b, hard)
+        fast = k.half_plane_qp_kernel(v[0], v[1], n, b, hard)
         np.testing.assert_allclose(fast, ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_compiled_distance_transform_equals_scipy_bit_for_bit(
+    k: SimpleNamespace, seed: int
+) -> None:
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    h, w = (int(v) for v in rng.integers(1, 50, 2))
+    blocked = rng.random((h, w)) < rng.uniform(0.0, 0.4)
+    if seed % 5 == 0:  # one lone blocked cell: distances of every size
+        blocked[:] = False
+    blocked[int(rng.integers(h)), int(rng.integers(w))] = True
+    got = np.sqrt(k.edt_squared(blocked.astype(np.uint8)))
+    assert np.array_equal(got, ndimage.distance_transform_edt(~blocked))
+
+
+def test_distance_transform_of_nothing_blocked_is_infinite(k: SimpleNamespace) -> None:
+    assert np.all(np.isinf(k.edt_squared(np.zeros((3, 4), dtype=np.uint8))))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_native_build_equals_the_jit_twins_bit_for_bit(native_build: Path, seed: int) -> None:
+    """Same inputs, same bits: what keeps a run identical whichever build an agent loads."""
+    rng = np.random.default_rng(seed)
+    grid = _clutter(seed)
+    p = DipoleFlowParams()
+    obstacles = ObstacleField(grid, p.obstacle_influence, p.obstacle_gain, min_distance=0.1)
+    jit = importlib.import_module("swarm.control.fields_numba").pair_force_sum
+    nat = native.native_kernel("swarm.control.fields_numba", "pair_force_sum")
+    assert nat is not None
+    for _ in range(50):
+        n = int(rng.integers(0, 12))
+        args = (*rng.uniform(0, 8, 5), rng.uniform(0, 10, (n, 2)), rng.uniform(-1, 1, (n, 2)),
+                rng.uniform(0.2, 0.4, n), rng.uniform(-1, 1, (n, 2)), 0.5, True, True, True,
+                p.gap_gain, p.gap_influence, True, p.pass_gain, 0.6, 0.8, obstacles.stack,
+                *grid.origin, grid.resolution, p.safety_margin, p.obstacle_margin)  # fmt: skip
+        assert np.array_equal(jit(*args), nat(*args))
+
+
+def test_native_planner_plans_the_jit_paths(native_build: Path) -> None:
+    from swarm.planning import thetastar
+
+    rng = np.random.default_rng(3)
+    grid = _clutter(3)
+    jit = importlib.import_module("swarm.planning.thetastar_numba").theta_star_search
+    nat = native.native_kernel("swarm.planning.thetastar_numba", "theta_star_search")
+    assert nat is not None
+    planner = thetastar.ThetaStar(grid, 0.2)
+    free = np.argwhere(~planner.inflated.occupied)
+    for _ in range(20):
+        a, b = free[rng.choice(len(free), 2, replace=False)]
+        start, goal = grid.cell_to_world(a[::-1]), grid.cell_to_world(b[::-1])
+        paths = []
+        for fn in (jit, nat):
+            thetastar._SEARCH = fn
+            try:
+                paths.append(planner.plan(start, goal).waypoints)
+            except thetastar.NoPathError:
+                paths.append(None)
+        thetastar._SEARCH = None
+        assert (paths[0] is None and paths[1] is None) or np.array_equal(paths[0], paths[1])
+
+
+def test_native_entry_points_convert_or_refuse_bad_arrays(native_build: Path) -> None:
+    """Compiled code reads any buffer as its declared type; the wrapper must not let it."""
+    flow_at = native.native_kernel("swarm.control.fields_numba", "flow_at")
+    assert flow_at is not None
+    starts = np.array([[0.0, 0.0], [5.0, 1.0]])
+    dirs = np.array([[1.0, 0.0], [0.0, 1.0]])
+    lengths = np.array([5.0, 5.0])
+    want = flow_at(starts, dirs, lengths, 1.5, 1.0, False, 5.2, 0.7, 1, 2)
+    strided = np.full((2, 4), 9.0)
+    strided[:, ::2] = starts
+    for bad in (strided[:, ::2], np.asfortranarray(starts), starts.astype(np.int64),
+                starts.astype(np.float32)):  # fmt: skip
+        assert flow_at(bad, dirs, lengths, 1.5, 1.0, False, 5.2, 0.7, 1, 2) == want
+    with pytest.raises(TypeError, match="2-D"):
+        flow_at(lengths, dirs, lengths, 1.5, 1.0, False, 5.2, 0.7, 1, 2)
+
+
+def test_signatures_parse() -> None:
+    got = native.parse_signature("Tuple((i8[::1], f8[:, ::1]))(f8[:, ::1], u1[:, :], b1, i8)")
+    assert got == [(np.dtype(np.float64), 2, True), (np.dtype(np.uint8), 2, False), None, None]

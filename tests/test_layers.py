@@ -46,20 +46,29 @@ for _ in range(20):
     answered += [m.decode(c.payload) for c in cmds.drain()]
     if answered:
         break
-loaded = sorted({n.split(".")[0] for n in sys.modules} & {"pymunk", "world", "matplotlib", "PIL"})
-print(json.dumps({"commands": len(answered), "loaded": loaded,
+from swarm.core.native import backend
+heavy = {"pymunk", "world", "matplotlib", "PIL"}
+if backend() == "native":  # the native kernels: no numba, no LLVM, no scipy in an agent
+    heavy |= {"numba", "llvmlite", "scipy"}
+loaded = sorted({n.split(".")[0] for n in sys.modules} & heavy)
+print(json.dumps({"commands": len(answered), "loaded": loaded, "backend": backend(),
                   "controller": type(agent._controller).__name__}))
 """
 
 
 @pytest.mark.parametrize("controller", ["dipole-flow", "dipole-flow-paper", "flow", "orca"])
 def test_an_agent_loads_neither_the_world_nor_pymunk(controller: str) -> None:
+    """With the native build (``make .venv`` builds it), not numba or scipy either."""
+    from swarm.runtime.native_build import build_native
+
+    assert build_native() is not None, "the native kernels could not be built"
     out = subprocess.run(
         [sys.executable, "-c", _AGENT_LIFE, controller],
         capture_output=True, text=True, cwd=ROOT, timeout=120, check=True,
     )  # fmt: skip
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["commands"] >= 1, out.stderr  # it planned, made its controller and answered
+    assert got["backend"] == "native"
     assert got["loaded"] == [], f"{controller}: the agent loaded {got['loaded']}"
 
 

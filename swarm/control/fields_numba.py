@@ -6,7 +6,8 @@ The controllers call these for one agent and its few neighbours, where numpy's p
 overhead (~1-5 us per operation on arrays of ten rows) dominates. They compute exactly the
 functions of the numpy reference (``tests/test_kernels.py`` compares every pair on random
 inputs); loops run over one agent's segments and neighbours only. ``cache=True`` keeps the
-compiled code in ``__pycache__`` so an agent process loads it instead of compiling it again.
+compiled code in ``__pycache__`` so a process loads it instead of compiling it again; an agent
+process runs them from the ahead-of-time build (:mod:`swarm.core.native`, ``AOT_EXPORTS``).
 
 =============================  ===================================================
 kernel                         numpy reference
@@ -27,7 +28,7 @@ from swarm.control.static_field import EPS as _EPS
 from swarm.control.static_field import TIE as _TIE
 from swarm.control.static_field import FloatArray
 
-__all__ = ["bilinear", "flow_at", "obstacle_repulsion_at", "pair_force_sum"]
+__all__ = ["AOT_EXPORTS", "bilinear", "flow_at", "obstacle_repulsion_at", "pair_force_sum"]
 
 
 @njit(cache=True, nogil=True)
@@ -213,3 +214,12 @@ def pair_force_sum(
         out[0] += fx
         out[1] += fy
     return out
+
+
+AOT_EXPORTS = {
+    "obstacle_repulsion_at": "UniTuple(f8, 2)(f8[:, :, ::1], f8, f8, f8, f8, f8, f8, f8, f8)",
+    "flow_at": "Tuple((f8, f8, i8))(f8[:, ::1], f8[:, ::1], f8[::1], f8, f8, b1, f8, f8, i8, i8)",
+    "pair_force_sum": "f8[::1](f8, f8, f8, f8, f8, f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], "
+    "f8, b1, b1, b1, f8, f8, b1, f8, f8, f8, f8[:, :, ::1], f8, f8, f8, f8, f8)",
+}
+"""Entry points of the ahead-of-time build (:mod:`swarm.core.native`): numba signatures."""

@@ -4,15 +4,16 @@ Every controller that reacts to other agents picks them with :func:`select_neigh
 form :func:`near_arrays`) and its own ``neighbour_radius`` parameter, whose default is
 :data:`~swarm.control.params.DEFAULT_NEIGHBOUR_RADIUS`. The world advertises the same value in its
 spawn reply (what an agent needs to receive around itself); the agent passes every fresh peer it
-knows to its controller and lets the controller choose.
+knows to its controller and lets the controller choose. The compiled selection is
+:func:`swarm.control.neighbours_numba.select_peers` (through :mod:`swarm.control.kernels`).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from swarm.control.kernels import select_peers
 from swarm.control.state import AgentState, FloatArray, Neighbours
 
 __all__ = ["near_arrays", "select_neighbours"]
@@ -55,7 +56,7 @@ def _pick(
     me: AgentState, peers: Neighbours, radius: float, extrapolate: bool
 ) -> tuple[NDArray[np.int64], FloatArray]:
     own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
-    return _select(
+    return select_peers(
         peers.positions,
         peers.velocities,
         peers.radii,
@@ -66,46 +67,3 @@ def _pick(
         float(radius),
         bool(extrapolate),
     )
-
-
-@njit(cache=True, nogil=True)
-def _select(
-    pos: FloatArray,
-    vel: FloatArray,
-    radii: FloatArray,
-    ages: FloatArray,
-    own: NDArray[np.bool_],
-    px: float,
-    py: float,
-    radius: float,
-    extrapolate: bool,
-) -> tuple[NDArray[np.int64], FloatArray]:
-    """Indices and (extrapolated) positions (K', 2) [m] of the kept peers (see
-    :func:`near_arrays`), in their input order."""
-    k = pos.shape[0]
-    idx = np.empty(k, dtype=np.int64)
-    out = np.empty((k, 2))
-    n = 0
-    for j in range(k):
-        if own[j]:
-            continue
-        if not (
-            np.isfinite(pos[j, 0])
-            and np.isfinite(pos[j, 1])
-            and np.isfinite(vel[j, 0])
-            and np.isfinite(vel[j, 1])
-            and np.isfinite(radii[j])
-        ):
-            continue
-        x, y = pos[j, 0], pos[j, 1]
-        if extrapolate:
-            a = ages[j] if np.isfinite(ages[j]) else 0.0
-            a = max(a, 0.0)
-            x += vel[j, 0] * a
-            y += vel[j, 1] * a
-        if np.hypot(x - px, y - py) <= radius:
-            idx[n] = j
-            out[n, 0] = x
-            out[n, 1] = y
-            n += 1
-    return idx[:n], out[:n].copy()

@@ -20,7 +20,12 @@ from numpy.typing import NDArray
 
 from swarm.control.safety import _TOL, FloatArray
 
-__all__ = ["filter_velocity_kernel", "half_plane_qp_kernel", "obstacle_constraints_kernel"]
+__all__ = [
+    "AOT_EXPORTS",
+    "filter_velocity_kernel",
+    "half_plane_qp_kernel",
+    "obstacle_constraints_kernel",
+]
 
 
 @njit(cache=True, nogil=True)
@@ -211,3 +216,13 @@ def filter_velocity_kernel(
         ux *= max_speed / speed
         uy *= max_speed / speed
     return ux, uy
+
+
+AOT_EXPORTS = {
+    "obstacle_constraints_kernel": "Tuple((f8[::1], f8[:, ::1]))(b1[:, ::1], f8, f8, f8, f8, f8, "
+    "f8, i8)",
+    "half_plane_qp_kernel": "UniTuple(f8, 2)(f8, f8, f8[:, ::1], f8[::1], b1[::1])",
+    "filter_velocity_kernel": "UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8, f8[:, ::1], f8[::1], "
+    "f8[::1], f8[::1], f8[:, ::1], f8, f8, f8, f8, f8, f8, f8, f8)",
+}
+"""Entry points of the ahead-of-time build (:mod:`swarm.core.native`): numba signatures."""

@@ -11,7 +11,9 @@ Conventions (see ``docs/contract.md``):
   the world point ``origin + (i, j) * res``.
 * Everything outside the map counts as blocked.
 
-This module is pure numpy/scipy: no plotting, no transport, no physics.
+This module is pure numpy: no plotting, no transport, no physics. Its distance transform is the
+native build of :mod:`swarm.core.edt_numba` where there is one (:mod:`swarm.core.native`, so a
+planning process needs no scipy), else ``scipy.ndimage`` (the same numbers, bit for bit).
 """
 
 from __future__ import annotations
@@ -160,11 +162,8 @@ class OccupancyGrid:
         cached = self._cache.get(key)
         if isinstance(cached, OccupancyGrid):
             return cached
-        from scipy import ndimage  # here, not at import: `import swarm` stays cheap
-
         padded = np.pad(self.occupied, 1, constant_values=True)
-        dilated = ndimage.binary_dilation(padded, structure=np.ones((3, 3), dtype=bool))
-        dist = ndimage.distance_transform_edt(~dilated) * self.resolution
+        dist = _edt(~_dilate3(padded)) * self.resolution
         blocked = (dist < radius)[1:-1, 1:-1] | self.occupied
         grid = OccupancyGrid(
             blocked, self.resolution, self.origin, f"{self.source} (inflated {radius} m)"
@@ -188,10 +187,8 @@ class OccupancyGrid:
     def clearance(self) -> NDArray[np.float64]:
         """``(H, W)`` distance [m] from each cell centre to the nearest blocked cell centre or to
         the map border (outside counts as blocked); 0 in blocked cells."""
-        from scipy import ndimage
-
         padded = np.pad(self.occupied, 1, constant_values=True)
-        dist = ndimage.distance_transform_edt(~padded) * self.resolution
+        dist = _edt(~padded) * self.resolution
         out = np.asarray(dist[1:-1, 1:-1], dtype=np.float64)
         out.setflags(write=False)
         return out
@@ -206,3 +203,30 @@ class OccupancyGrid:
             f"OccupancyGrid({self.width}x{self.height} cells, resolution={self.resolution} m, "
             f"origin={self.origin}, source={self.source!r})"
         )
+
+
+def _dilate3(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``mask`` dilated by the 3 x 3 square (``scipy.ndimage.binary_dilation`` with
+    ``np.ones((3, 3))`` and the outside counted as ``False``)."""
+    h, w = mask.shape
+    p = np.pad(mask, 1, constant_values=False)
+    out = np.zeros_like(mask)
+    for dy in range(3):
+        for dx in range(3):
+            out |= p[dy : dy + h, dx : dx + w]
+    return out
+
+
+def _edt(free: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Distance [cells] from every cell centre to the nearest centre of a cell where ``free`` is
+    ``False`` (``scipy.ndimage.distance_transform_edt(free)``)."""
+    from swarm.core.native import native_kernel
+
+    kernel = native_kernel("swarm.core.edt_numba", "edt_squared")
+    if kernel is None:
+        from scipy import ndimage  # here, not at import: `import swarm` stays cheap
+
+        out: NDArray[np.float64] = ndimage.distance_transform_edt(free)
+        return out
+    d2: NDArray[np.float64] = kernel(np.ascontiguousarray(~free, dtype=np.uint8))
+    return np.sqrt(d2)

@@ -1,13 +1,19 @@
-"""Fill numba's on-disk cache before many agent processes start at once.
+"""Build the native kernels and fill numba's on-disk cache before many agent processes start.
 
-The planner and the controllers run compiled numba kernels (``cache=True``). The first process
-after an install compiles them (a few seconds) and writes the cache; every later process loads
-it. Without a warm-up, N agent processes started together would each compile the same kernels
-on a cold cache. ``swarm run`` and ``make .venv`` call :func:`warm_caches` once, up front.
+The planner and the controllers run compiled kernels: the ahead-of-time native build of their
+numba twins where it is current (:mod:`swarm.core.native`; an agent process then loads neither
+numba nor scipy), else the numba twins (``cache=True``). The first process after an install
+would build or compile them (seconds) and every later one load them; without a warm-up, N agent
+processes started together would each compile the same kernels on a cold cache. ``swarm run``
+and ``make .venv`` call :func:`warm_caches` once, up front: it builds the native module when it
+is missing or stale (:func:`swarm.runtime.native_build.build_native`); only where that is not
+possible (or ``SWARM_KERNELS=jit``) it runs one plan and one command on the JIT twins, which
+fills numba's cache for the processes.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -17,10 +23,15 @@ __all__ = ["warm_caches"]
 
 
 def warm_caches(controller: str = "dipole-flow") -> float:
-    """Plan one tiny query and compute one command with ``controller``, so that every numba
-    kernel they use is compiled and cached. Returns the time taken [s]. Never raises: a failure
-    here only costs the agents their own compile, so it is reported on stderr and ignored."""
+    """Build the native kernels, or else plan one tiny query and compute one command with
+    ``controller`` so that every numba kernel they use is compiled and cached. Returns the time
+    taken [s]. Never raises: a failure here only costs the agents their own compile, so it is
+    reported on stderr and ignored."""
     t0 = time.perf_counter()
+    from swarm.runtime.native_build import build_native
+
+    if os.environ.get("SWARM_KERNELS") != "jit" and build_native() is not None:
+        return time.perf_counter() - t0
     try:
         from swarm.control.registry import make_controller
         from swarm.control.state import AgentState, Neighbours

@@ -8,10 +8,13 @@ from typing import ClassVar
 import numpy as np
 
 from swarm.control.controllers.dipole_paper import PaperDipoleFlowController
-from swarm.control.fields_numba import pair_force_sum
+from swarm.control.kernels import (
+    filter_velocity_kernel,
+    obstacle_constraints_kernel,
+    pair_force_sum,
+)
 from swarm.control.neighbours import near_arrays, select_neighbours
 from swarm.control.params import DipoleFlowParams, FlowParams
-from swarm.control.safety_numba import filter_velocity_kernel, obstacle_constraints_kernel
 from swarm.control.state import AgentState, FloatArray, Neighbours, PathLike
 from swarm.control.static_field import FlowField
 from swarm.core.grid import OccupancyGrid

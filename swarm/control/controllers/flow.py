@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from swarm.control.dipole_field import combine
-from swarm.control.fields_numba import flow_at, obstacle_repulsion_at
+from swarm.control.kernels import flow_at, obstacle_repulsion_at
 from swarm.control.params import FlowParams
 from swarm.control.state import AgentState, FloatArray, Neighbours, PathLike
 from swarm.control.static_field import FlowField, ObstacleField
