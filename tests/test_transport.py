@@ -109,3 +109,46 @@ def test_zenoh_wait_wakes_on_message(pair: tuple[Transport, Transport]) -> None:
         assert time.monotonic() < deadline
         client.publish("t/x", b"1")
         server.wait(1.0)  # returns early when the sample arrives
+
+
+def test_inproc_subscription_close_and_subscribers() -> None:
+    bus = InProcBus()
+    a, b = bus.endpoint(), bus.endpoint()
+    assert not a.has_subscribers("t/1")
+    sub = b.subscribe("t/*", capacity=8)
+    assert a.has_subscribers("t/1") and not a.has_subscribers("u/1")
+    a.publish("t/1", b"xy")
+    sub.close()
+    a.publish("t/1", b"z")
+    assert [r.payload for r in sub.drain()] == [b"xy"]
+    assert sub.traffic() == (1, 2)
+    assert not a.has_subscribers("t/1")
+    sub.close()  # idempotent
+
+
+def _until(cond: Any, transport: Transport, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        transport.wait(0.05)
+    return True
+
+
+def test_zenoh_subscription_close_and_matching(pair: tuple[Transport, Transport]) -> None:
+    """Closing a subscription undeclares it (its pump ends, nothing more arrives) and the
+    publisher's side sees that nobody listens any more."""
+    server, client = pair
+    assert not server.has_subscribers("m/1")
+    sub = client.subscribe("m/*", capacity=8)
+    assert _until(lambda: server.has_subscribers("m/1"), server)
+    server.publish("m/1", b"a")
+    assert _until(lambda: sub.received == 1, client)
+    sub.close()
+    assert _until(lambda: not server.has_subscribers("m/1"), server)
+    server.publish("m/1", b"b")
+    late = client.subscribe("m/2", capacity=8)  # the session still works
+    assert _until(lambda: server.has_subscribers("m/2"), server)
+    server.publish("m/2", b"c")
+    assert _until(lambda: late.received == 1, client)
+    assert [r.payload for r in sub.drain()] == [b"a"]

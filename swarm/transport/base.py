@@ -9,6 +9,7 @@ Processes (``WorldProcess``, ``AgentProcess``) talk only through a :class:`Trans
 * ``serve(key)`` / ``query(key, payload, timeout)``: request-reply; queries are non-blocking
   (:meth:`PendingQuery.poll`) so that a process can keep stepping while it waits.
 * ``declare_token(key)`` / ``subscribe_liveliness(key_expr)``: presence.
+* ``has_subscribers(key)``: whether publishing ``key`` would reach anyone.
 * ``wait(timeout)``: sleep until something may have arrived (or ``timeout`` [s] passed).
 
 :class:`InProcTransport` endpoints share one :class:`InProcBus`; delivery is synchronous and in
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 __all__ = [
@@ -73,17 +75,30 @@ class LivelinessChange:
 
 
 class Subscription:
-    """A bounded ring buffer of received samples, drained by its owner."""
+    """A bounded ring buffer of received samples, drained by its owner.
+
+    It counts what it received (``received`` samples, ``received_bytes`` of payload) and
+    :meth:`close` ends it: the transport stops delivering (a Zenoh subscriber is undeclared)."""
 
     def __init__(self, capacity: int) -> None:
         self._items: deque[Received] = deque(maxlen=max(1, capacity))
         self.dropped = 0  # samples pushed out of the ring before anyone drained them
+        self.received = 0
+        self.received_bytes = 0
+        self.closed = False
+        self.on_close: Callable[[], None] | None = None  # set by the transport
 
     def push(self, item: Received) -> None:
         """Append ``item`` (transport side); drops the oldest when full."""
+        self.received += 1
+        self.received_bytes += len(item.payload)
         if len(self._items) == self._items.maxlen:
             self.dropped += 1
         self._items.append(item)
+
+    def traffic(self) -> tuple[int, int]:
+        """``(samples, payload bytes)`` that arrived from the network so far."""
+        return self.received, self.received_bytes
 
     def drain(self) -> list[Received]:
         """Everything received since the last drain, oldest first."""
@@ -94,7 +109,13 @@ class Subscription:
         return out
 
     def close(self) -> None:
-        """Stop receiving (the transport forgets it)."""
+        """Stop receiving: the transport forgets it (idempotent)."""
+        if self.closed:
+            return
+        self.closed = True
+        on_close, self.on_close = self.on_close, None
+        if on_close is not None:
+            on_close()
 
 
 class LivelinessSubscription:
@@ -192,6 +213,11 @@ class Transport(ABC):
     def subscribe_liveliness(self, key_expr: str, history: bool = True) -> LivelinessSubscription:
         """Tokens matching ``key_expr`` appearing and disappearing (``history``: also the ones
         already there)."""
+
+    def has_subscribers(self, key: str) -> bool:
+        """Whether anyone may be subscribed to ``key`` now (``True`` when the transport cannot
+        tell). Lets a publisher skip building what nobody would receive."""
+        return True
 
     @abstractmethod
     def wait(self, timeout: float) -> None:

@@ -138,7 +138,12 @@ class _ImpairedSubscription(Subscription):
         """Clock time [s] of the next held sample's release (inf when none is held)."""
         return self._held.next_release
 
+    def traffic(self) -> tuple[int, int]:
+        """What arrived from the network (before the impairment)."""
+        return self._inner.traffic()
+
     def close(self) -> None:
+        self.closed = True
         self._inner.close()
 
 
@@ -249,6 +254,7 @@ class ImpairedTransport(Transport):
             np.random.SeedSequence(seed)
         )  # fmt: skip
         self._subs: list[_ImpairedSubscription] = []
+        self._gone = [0, 0]  # lost, delivered of subscriptions closed since
         self._lives: list[_ImpairedLiveliness] = []
         self._pending: list[_ImpairedPending] = []
 
@@ -258,12 +264,12 @@ class ImpairedTransport(Transport):
     @property
     def lost(self) -> int:
         """Samples dropped by the impairment so far."""
-        return sum(s.lost for s in self._subs)
+        return self._gone[0] + sum(s.lost for s in self._subs)
 
     @property
     def delivered(self) -> int:
         """Samples released to the owner so far."""
-        return sum(s.delivered for s in self._subs)
+        return self._gone[1] + sum(s.delivered for s in self._subs)
 
     def publish(self, key: str, payload: bytes) -> None:
         self.inner.publish(key, payload)
@@ -271,6 +277,10 @@ class ImpairedTransport(Transport):
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         inner = self.inner.subscribe(key_expr, capacity=max(capacity, 64))
         sub = _ImpairedSubscription(self.clock, self.impairment, inner, capacity, self._rng())
+        for old in [x for x in self._subs if x.closed]:
+            self._gone[0] += old.lost
+            self._gone[1] += old.delivered
+        self._subs = [x for x in self._subs if not x.closed]
         self._subs.append(sub)
         return sub
 
@@ -288,6 +298,9 @@ class ImpairedTransport(Transport):
     def declare_token(self, key: str) -> Token:
         return self.inner.declare_token(key)
 
+    def has_subscribers(self, key: str) -> bool:
+        return self.inner.has_subscribers(key)
+
     def subscribe_liveliness(self, key_expr: str, history: bool = True) -> LivelinessSubscription:
         inner = self.inner.subscribe_liveliness(key_expr, history=history)
         sub = _ImpairedLiveliness(self.clock, self.impairment, inner, self._rng())
@@ -296,7 +309,7 @@ class ImpairedTransport(Transport):
 
     def next_release(self) -> float:
         """Clock time [s] at which the next held item is due (inf when nothing is held)."""
-        times = [s.next_release for s in self._subs]
+        times = [s.next_release for s in self._subs if not s.closed]
         times += [s.next_release for s in self._lives]
         times += [p.release for p in self._pending if math.isfinite(p.release)]
         return min(times, default=math.inf)

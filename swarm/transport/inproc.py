@@ -105,8 +105,17 @@ class InProcTransport(Transport):
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         sub = Subscription(capacity)
-        self.bus.subscriptions.append((key_expr, sub, self))
+        entry = (key_expr, sub, self)
+        self.bus.subscriptions.append(entry)
+
+        def forget() -> None:
+            self.bus.subscriptions = [e for e in self.bus.subscriptions if e[1] is not sub]
+
+        sub.on_close = forget
         return sub
+
+    def has_subscribers(self, key: str) -> bool:
+        return any(key_matches(expr, key) for expr, _sub, _owner in self.bus.subscriptions)
 
     def serve(self, key: str, capacity: int = 1024) -> Queryable:
         q = Queryable(capacity)

@@ -240,11 +240,16 @@ class ZenohTransport(Transport):
         self._publishers: dict[str, Any] = {}
         self._threads: list[threading.Thread] = []
         self._tokens: list[_ZenohToken] = []
+        self._declared: list[Any] = []  # queryables and liveliness subscribers
         self._closed = False
         self._lock = threading.Lock()
 
     # -- pumps
     def _pump(self, handler: Any, push: Any, convert: Any) -> None:
+        """``handler`` is the channel's receiving end (``subscriber.handler``): receiving from it
+        does not borrow the subscriber, so that the subscriber can be undeclared meanwhile
+        (which closes the channel and ends this pump)."""
+
         def run() -> None:
             while True:
                 try:
@@ -265,26 +270,41 @@ class ZenohTransport(Transport):
     def publish(self, key: str, payload: bytes) -> None:
         if self._closed:
             return
-        pub = self._publishers.get(key)
-        if pub is None:
-            pub = self._session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            self._publishers[key] = pub
-        pub.put(payload)
+        self._publisher(key).put(payload)
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         sub = Subscription(capacity)
         zs = self._session.declare_subscriber(
             key_expr, zenoh.handlers.RingChannel(max(capacity, self._ring))
         )
-        self._pump(zs, sub.push, lambda s: Received(str(s.key_expr), s.payload.to_bytes()))
+        self._pump(zs.handler, sub.push, lambda s: Received(str(s.key_expr), s.payload.to_bytes()))
+
+        def undeclare() -> None:
+            with contextlib.suppress(zenoh.ZError):
+                zs.undeclare()
+
+        sub.on_close = undeclare
         return sub
+
+    def _publisher(self, key: str) -> Any:
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            self._publishers[key] = pub
+        return pub
+
+    def has_subscribers(self, key: str) -> bool:
+        if self._closed:
+            return False
+        return bool(self._publisher(key).matching_status.matching)
 
     def serve(self, key: str, capacity: int = 1024) -> Queryable:
         q = Queryable(capacity)
         zq = self._session.declare_queryable(key, zenoh.handlers.RingChannel(capacity))
-        self._pump(zq, q.push, _ZenohQuery)
+        self._declared.append(zq)  # dropping the object would undeclare it
+        self._pump(zq.handler, q.push, _ZenohQuery)
         return q
 
     def query(self, key: str, payload: bytes, timeout: float) -> PendingQuery:
@@ -307,8 +327,9 @@ class ZenohTransport(Transport):
         zs = self._session.liveliness().declare_subscriber(
             key_expr, zenoh.handlers.RingChannel(self._ring), history=history
         )
+        self._declared.append(zs)  # dropping the object would undeclare it
         self._pump(
-            zs,
+            zs.handler,
             sub.push,
             lambda s: LivelinessChange(str(s.key_expr), s.kind == zenoh.SampleKind.PUT),
         )

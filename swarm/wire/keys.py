@@ -2,8 +2,11 @@
 
 ========================================  =====================================================
 ``swarm/<w>/state``                       world -> all: :class:`~swarm.wire.messages.State` of
-                                          every body, each tick
-``swarm/<w>/state/<tile>``                reserved: per-region tiles (``State.tile`` names it)
+                                          every body, each tick (while anyone subscribes)
+``swarm/<w>/state/<tx>/<ty>``             world -> agents: ``State`` of the bodies in tile
+                                          ``(tx, ty)`` (:mod:`swarm.wire.tiles`), each tick
+``swarm/<w>/state/**``                    everything of the state: the full key and every tile
+``swarm/<w>/clock``                       world -> all: ``Clock`` (tick, time, tile count)
 ``swarm/<w>/cmd/<id>``                    agent -> world: :class:`~swarm.wire.messages.Command`
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
 ``swarm/<w>/map``                         queryable: anything -> ``MapData``
@@ -29,6 +32,7 @@ __all__ = [
     "alive_key",
     "alive_prefix",
     "check_name",
+    "clock_key",
     "cmd_key",
     "cmd_wildcard",
     "control_key",
@@ -38,6 +42,9 @@ __all__ = [
     "plan_wildcard",
     "spawn_key",
     "state_key",
+    "state_tile_key",
+    "state_tiles_wildcard",
+    "state_wildcard",
     "stats_key",
     "world_alive_key",
 ]
@@ -62,6 +69,28 @@ def check_name(kind: str, name: str) -> str:
 def state_key(world: str) -> str:
     """Full-state broadcasts of world ``world``."""
     return f"swarm/{world}/state"
+
+
+def state_tile_key(world: str, tx: int, ty: int) -> str:
+    """The state of the bodies in tile ``(tx, ty)`` of world ``world`` (:mod:`swarm.wire.tiles`)."""
+    return f"swarm/{world}/state/{int(tx)}/{int(ty)}"
+
+
+def state_tiles_wildcard(world: str) -> str:
+    """Every state tile of ``world`` (not the full state)."""
+    return f"swarm/{world}/state/*/*"
+
+
+def state_wildcard(world: str) -> str:
+    """Everything of the state of ``world``: the full-state key and every tile. A receiver tells
+    them apart by :attr:`~swarm.wire.messages.State.tile` (``""`` = full state) and merges the
+    tiles of one tick (:mod:`swarm.wire.tiles`)."""
+    return f"swarm/{world}/state/**"
+
+
+def clock_key(world: str) -> str:
+    """The world's :class:`~swarm.wire.messages.Clock`, once per tick."""
+    return f"swarm/{world}/clock"
 
 
 def cmd_key(world: str, agent_id: str) -> str:

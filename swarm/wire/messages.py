@@ -16,7 +16,6 @@ The key expressions live in :mod:`swarm.wire.keys`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -25,6 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
+from swarm.wire import fields as f
+from swarm.wire.fields import MessageError
 from swarm.wire.keys import NAME_PATTERN as _NAME
 
 if TYPE_CHECKING:
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = [
     "MAX_MESSAGE_BYTES",
     "PROTOCOL_VERSION",
+    "Clock",
     "Command",
     "Control",
     "Event",
@@ -57,21 +59,14 @@ FLAG_PARKED = 2  # body fixed where it stopped (arrived, lost, failed): an obsta
 
 AgentStatusWire = Literal["running", "arrived", "no_path", "gave_up"]
 EventKind = Literal[
-    "spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule", "ended"
-]
+    "spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule",
+    "started", "ended",
+]  # fmt: skip
 _EVENT_KINDS = frozenset(
-    ["spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule", "ended"]
-)
+    ["spawned", "refused", "arrived", "collision", "lost", "failed", "no_path", "schedule",
+     "started", "ended"]
+)  # fmt: skip
 _STATUSES = frozenset(["running", "arrived", "no_path", "gave_up"])
-
-
-class MessageError(ValueError):
-    """Bytes that are not a valid message. ``reason`` is a short category for counting:
-    ``oversized``, ``malformed``, ``version``, ``type``, ``field``, ``nonfinite``."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
 
 
 # -------------------------------------------------------------------------------- messages
@@ -83,14 +78,21 @@ def _f64(a: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
 
 @dataclass(frozen=True, eq=False)
 class State:
-    """The state of every body at one tick (world -> agents).
+    """The state of bodies at one tick (world -> agents): every body (the full state), or
+    those of one tile of the spatial key space (:mod:`swarm.wire.tiles`).
 
     ``positions`` / ``velocities`` (N, 2) [m, m/s, world frame], ``radii`` (N,) [m], ``flags``
     (N,) uint8 bit set of ``FLAG_ACTIVE`` / ``FLAG_PARKED``. ``time`` [s, simulated] of tick
     ``tick``: the instant the state describes. ``stamp`` [s, Unix epoch, the world host's wall
     clock] is when it was measured (0 = unknown); receivers with a synchronised clock use it to
-    tell how old the data is. ``tile`` is ``""`` for the full state (reserved for per-region
-    tiles).
+    tell how old the data is. ``order`` (N,) uint32: each body's place in the world's body order
+    (default ``0..N-1``), so that the bodies of several tiles merge into the full state's order.
+    ``vmax`` [m/s]: the largest body speed in the whole world at this tick.
+
+    Per tile: ``tile`` is ``"tx/ty"`` (``""`` = the full state), ``tiles`` the number of tile
+    messages of this tick (an observer holding that many distinct tiles of one tick has every
+    body) and ``near`` the bit mask of the non-empty tiles around this one (bit
+    :func:`swarm.wire.tiles.near_bit` of each offset): what an agent waits for.
     """
 
     TAG: ClassVar[str] = "state"
@@ -103,9 +105,17 @@ class State:
     flags: NDArray[np.uint8]
     tile: str = ""
     stamp: float = 0.0
+    tiles: int = 0
+    near: int = 0
+    order: NDArray[np.uint32] | None = None
+    vmax: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.ids)
+        order = np.arange(n, dtype=np.uint32) if self.order is None else self.order
+        order = np.ascontiguousarray(np.asarray(order, dtype=np.uint32).reshape(n))
+        order.setflags(write=False)
+        object.__setattr__(self, "order", order)
         object.__setattr__(self, "ids", tuple(self.ids))
         object.__setattr__(self, "positions", _f64(self.positions, (n, 2)))
         object.__setattr__(self, "velocities", _f64(self.velocities, (n, 2)))
@@ -149,7 +159,9 @@ class SpawnReply:
     [Hz], ``mode``, ``tick``/``time`` of the spawn, ``seed``, and the scenario's controller name
     and parameters (``controller`` empty = the agent's own choice); ``realtime_factor``
     [simulated s per wall s] of a realtime world; ``neighbour_radius`` [m] the default
-    neighbour radius of the world's agents (``swarm.control.neighbours``)."""
+    neighbour radius of the world's agents (``swarm.control.neighbours``); ``tile_size`` [m]
+    and ``tile_origin`` [m, world frame] of the spatial key space (:mod:`swarm.wire.tiles`;
+    ``tile_size`` 0: the world publishes only the full state)."""
 
     TAG: ClassVar[str] = "spawned"
     id: str
@@ -165,6 +177,8 @@ class SpawnReply:
     params: dict[str, float] = field(default_factory=dict)
     neighbour_radius: float = DEFAULT_NEIGHBOUR_RADIUS
     realtime_factor: float = 1.0
+    tile_size: float = 0.0
+    tile_origin: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,9 +235,10 @@ class Plan:
 @dataclass(frozen=True)
 class Event:
     """Something the world saw at ``time`` [s, simulated] / ``tick``: ``kind`` (spawned,
-    refused, arrived, collision, lost, failed, no_path, schedule, ended), about ``agent``
-    (``""`` for none), with a free ``detail`` text. ``schedule`` events say ``detail`` =
-    ``"spawn"`` or ``"fail"``: the launcher must start or kill ``agent`` now."""
+    refused, arrived, collision, lost, failed, no_path, schedule, started, ended), about
+    ``agent`` (``""`` for none), with a free ``detail`` text. ``schedule`` events say ``detail``
+    = ``"spawn"`` or ``"fail"``: the launcher must start or kill ``agent`` now. ``started``: the
+    clock runs (``detail``: how many agents were ready after how many seconds)."""
 
     TAG: ClassVar[str] = "event"
     kind: EventKind
@@ -256,89 +271,50 @@ class Stats:
     time: float
 
 
-Message = State | Command | SpawnRequest | SpawnReply | MapData | Plan | Event | Control | Stats
+@dataclass(frozen=True)
+class Clock:
+    """The world's tick, once per tick after its states (``swarm/<w>/clock``): ``tick``,
+    ``time`` [s, simulated], ``stamp`` [s, Unix epoch], ``bodies`` in the world and ``tiles``
+    state tiles published for it. Cheap to follow (progress bars, observers' tick marker)."""
+
+    TAG: ClassVar[str] = "clock"
+    tick: int
+    time: float
+    stamp: float
+    bodies: int
+    tiles: int
+
+
+Message = (
+    State | Command | SpawnRequest | SpawnReply | MapData | Plan | Event | Control | Stats | Clock
+)
 _TYPES: dict[str, type[Any]] = {
     c.TAG: c
-    for c in (State, Command, SpawnRequest, SpawnReply, MapData, Plan, Event, Control, Stats)
+    for c in (State, Command, SpawnRequest, SpawnReply, MapData, Plan, Event, Control, Stats, Clock)
 }
 
 
 # -------------------------------------------------------------------------------- encoding
+_WIRE_DTYPE = {np.dtype(np.uint8).char: "<u1", np.dtype(np.uint32).char: "<u4"}
+
+
 def encode(msg: Message) -> bytes:
     """The wire bytes of ``msg`` (msgpack map with the protocol version and type tag)."""
     out: dict[str, Any] = {"v": PROTOCOL_VERSION, "t": msg.TAG}
-    for f in fields(msg):
-        value = getattr(msg, f.name)
+    for fld in fields(msg):
+        value = getattr(msg, fld.name)
         if isinstance(value, np.ndarray):
-            dt = "<u1" if value.dtype == np.uint8 else "<f8"
+            dt = _WIRE_DTYPE.get(value.dtype.char, "<f8")
             value = np.ascontiguousarray(value, dtype=dt).tobytes()
-        elif isinstance(value, tuple) and f.name != "ids":
+        elif isinstance(value, tuple) and fld.name != "ids":
             value = [float(x) for x in value]
-        elif f.name == "ids":
+        elif fld.name == "ids":
             value = list(value)
-        out[f.name] = value
+        out[fld.name] = value
     data: bytes = msgpack.packb(out, use_bin_type=True)
     if len(data) > MAX_MESSAGE_BYTES:
         raise MessageError("oversized", f"{msg.TAG} message of {len(data)} bytes")
     return data
-
-
-def _need(d: dict[str, Any], key: str, kinds: type | tuple[type, ...], tag: str) -> Any:
-    if key not in d:
-        raise MessageError("field", f"{tag}: missing field {key!r}")
-    v = d[key]
-    if isinstance(v, bool) and bool not in (kinds if isinstance(kinds, tuple) else (kinds,)):
-        raise MessageError("field", f"{tag}: field {key!r} has type bool")
-    if not isinstance(v, kinds):
-        raise MessageError("field", f"{tag}: field {key!r} has type {type(v).__name__}")
-    return v
-
-
-def _finite(x: float, key: str, tag: str) -> float:
-    x = float(x)
-    if not math.isfinite(x):
-        raise MessageError("nonfinite", f"{tag}: field {key!r} is {x}")
-    return x
-
-
-def _num(d: dict[str, Any], key: str, tag: str) -> float:
-    return _finite(_need(d, key, (int, float), tag), key, tag)
-
-
-def _pair(d: dict[str, Any], key: str, tag: str) -> tuple[float, float]:
-    v = _need(d, key, list, tag)
-    if len(v) != 2 or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in v):
-        raise MessageError("field", f"{tag}: field {key!r} must be two numbers")
-    return (_finite(v[0], key, tag), _finite(v[1], key, tag))
-
-
-def _array(d: dict[str, Any], key: str, tag: str, n: int, per: int) -> NDArray[np.float64]:
-    raw = _need(d, key, bytes, tag)
-    if len(raw) != n * per * 8:
-        raise MessageError(
-            "field", f"{tag}: field {key!r} has {len(raw)} bytes, want {n * per * 8}"
-        )
-    a = np.frombuffer(raw, dtype="<f8").astype(np.float64)
-    if not np.all(np.isfinite(a)):
-        raise MessageError("nonfinite", f"{tag}: field {key!r} has NaN or inf")
-    return a.reshape((n, per) if per > 1 else (n,))
-
-
-def _str(d: dict[str, Any], key: str, tag: str, default: str | None = None) -> str:
-    if default is not None and key not in d:
-        return default
-    return str(_need(d, key, str, tag))
-
-
-def _id(d: dict[str, Any], key: str, tag: str) -> str:
-    v = _str(d, key, tag)
-    if not _NAME.match(v):
-        raise MessageError("field", f"{tag}: field {key!r} is not a valid id: {v!r}")
-    return v
-
-
-def _int(d: dict[str, Any], key: str, tag: str) -> int:
-    return int(_need(d, key, int, tag))
 
 
 def decode(data: bytes) -> Message:
@@ -366,39 +342,52 @@ def decode(data: bytes) -> Message:
 
 
 def _dec_state(d: dict[str, Any], tag: str) -> State:
-    ids = _need(d, "ids", list, tag)
+    ids = f.need(d, "ids", list, tag)
     if not all(isinstance(i, str) and _NAME.match(i) for i in ids):
         raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
     n = len(ids)
-    flags = _need(d, "flags", bytes, tag)
+    flags = f.need(d, "flags", bytes, tag)
     if len(flags) != n:
         raise MessageError("field", f"{tag}: field 'flags' has {len(flags)} bytes, want {n}")
-    tick = _int(d, "tick", tag)
+    tick = f.integer(d, "tick", tag)
     if tick < 0:
         raise MessageError("field", f"{tag}: negative tick")
     return State(
         tick=tick,
-        time=_num(d, "time", tag),
+        time=f.number(d, "time", tag),
         ids=tuple(ids),
-        positions=_array(d, "positions", tag, n, 2),
-        velocities=_array(d, "velocities", tag, n, 2),
-        radii=_array(d, "radii", tag, n, 1),
+        positions=f.float_array(d, "positions", tag, n, 2),
+        velocities=f.float_array(d, "velocities", tag, n, 2),
+        radii=f.float_array(d, "radii", tag, n, 1),
         flags=np.frombuffer(flags, dtype=np.uint8).copy(),
-        tile=_str(d, "tile", tag, ""),
-        stamp=_num(d, "stamp", tag) if "stamp" in d else 0.0,
+        tile=f.text(d, "tile", tag, ""),
+        stamp=f.number(d, "stamp", tag) if "stamp" in d else 0.0,
+        tiles=f.count(d, "tiles", tag),
+        near=f.count(d, "near", tag),
+        order=_order(d, tag, n),
+        vmax=f.number(d, "vmax", tag) if "vmax" in d else 0.0,
     )
 
 
+def _order(d: dict[str, Any], tag: str, n: int) -> NDArray[np.uint32] | None:
+    if "order" not in d:
+        return None
+    raw = f.need(d, "order", bytes, tag)
+    if len(raw) != 4 * n:
+        raise MessageError("field", f"{tag}: field 'order' has {len(raw)} bytes, want {4 * n}")
+    return np.frombuffer(raw, dtype="<u4").astype(np.uint32)
+
+
 def _dec_cmd(d: dict[str, Any], tag: str) -> Command:
-    status = _str(d, "status", tag)
+    status = f.text(d, "status", tag)
     if status not in _STATUSES:
         raise MessageError("field", f"{tag}: unknown status {status!r}")
     return Command(
-        id=_id(d, "id", tag),
-        tick=_int(d, "tick", tag),
-        velocity=_pair(d, "velocity", tag),
+        id=f.ident(d, "id", tag),
+        tick=f.integer(d, "tick", tag),
+        velocity=f.pair(d, "velocity", tag),
         status=status,  # type: ignore[arg-type]
-        reason=_str(d, "reason", tag, ""),
+        reason=f.text(d, "reason", tag, ""),
     )
 
 
@@ -407,108 +396,120 @@ def _dec_spawn(d: dict[str, Any], tag: str) -> SpawnRequest:
     if pid is not None and (not isinstance(pid, int) or isinstance(pid, bool)):
         raise MessageError("field", f"{tag}: field 'pid' must be an integer or nil")
     return SpawnRequest(
-        id=_id(d, "id", tag),
-        start=_pair(d, "start", tag),
-        goal=_pair(d, "goal", tag),
-        radius=_num(d, "radius", tag),
-        max_speed=_num(d, "max_speed", tag),
-        controller=_str(d, "controller", tag),
+        id=f.ident(d, "id", tag),
+        start=f.pair(d, "start", tag),
+        goal=f.pair(d, "goal", tag),
+        radius=f.number(d, "radius", tag),
+        max_speed=f.number(d, "max_speed", tag),
+        controller=f.text(d, "controller", tag),
         pid=pid,
     )
 
 
 def _dec_spawned(d: dict[str, Any], tag: str) -> SpawnReply:
-    params_raw = _need(d, "params", dict, tag)
+    params_raw = f.need(d, "params", dict, tag)
     params: dict[str, float] = {}
     for k, v in params_raw.items():
         if not isinstance(k, str) or not isinstance(v, int | float):
             raise MessageError(
                 "field", f"{tag}: field 'params' must map names to numbers or booleans"
             )
-        params[k] = v if isinstance(v, bool) else _finite(v, f"params.{k}", tag)
+        params[k] = v if isinstance(v, bool) else f.finite(v, f"params.{k}", tag)
     return SpawnReply(
-        id=_id(d, "id", tag),
-        accepted=bool(_need(d, "accepted", bool, tag)),
-        reason=_str(d, "reason", tag, ""),
-        dt=_num(d, "dt", tag),
-        rate=_num(d, "rate", tag),
-        mode=_str(d, "mode", tag),
-        tick=_int(d, "tick", tag),
-        time=_num(d, "time", tag),
-        seed=_int(d, "seed", tag),
-        controller=_str(d, "controller", tag, ""),
+        id=f.ident(d, "id", tag),
+        accepted=bool(f.need(d, "accepted", bool, tag)),
+        reason=f.text(d, "reason", tag, ""),
+        dt=f.number(d, "dt", tag),
+        rate=f.number(d, "rate", tag),
+        mode=f.text(d, "mode", tag),
+        tick=f.integer(d, "tick", tag),
+        time=f.number(d, "time", tag),
+        seed=f.integer(d, "seed", tag),
+        controller=f.text(d, "controller", tag, ""),
         params=params,
-        neighbour_radius=_num(d, "neighbour_radius", tag),
-        realtime_factor=_num(d, "realtime_factor", tag) if "realtime_factor" in d else 1.0,
+        neighbour_radius=f.number(d, "neighbour_radius", tag),
+        realtime_factor=f.number(d, "realtime_factor", tag) if "realtime_factor" in d else 1.0,
+        tile_size=f.number(d, "tile_size", tag) if "tile_size" in d else 0.0,
+        tile_origin=f.pair(d, "tile_origin", tag) if "tile_origin" in d else (0.0, 0.0),
     )
 
 
 def _dec_map(d: dict[str, Any], tag: str) -> MapData:
-    w, h = _int(d, "width", tag), _int(d, "height", tag)
-    bits = _need(d, "bits", bytes, tag)
+    w, h = f.integer(d, "width", tag), f.integer(d, "height", tag)
+    bits = f.need(d, "bits", bytes, tag)
     if w <= 0 or h <= 0 or len(bits) != (w * h + 7) // 8:
         raise MessageError("field", f"{tag}: {w}x{h} map with {len(bits)} bytes of bits")
-    res = _num(d, "resolution", tag)
+    res = f.number(d, "resolution", tag)
     if res <= 0:
         raise MessageError("field", f"{tag}: resolution {res} <= 0")
     return MapData(
         width=w,
         height=h,
         resolution=res,
-        origin=_pair(d, "origin", tag),
+        origin=f.pair(d, "origin", tag),
         bits=bits,
-        version=_int(d, "version", tag),
-        source=_str(d, "source", tag, ""),
+        version=f.integer(d, "version", tag),
+        source=f.text(d, "source", tag, ""),
     )
 
 
 def _dec_plan(d: dict[str, Any], tag: str) -> Plan:
-    raw = _need(d, "waypoints", bytes, tag)
+    raw = f.need(d, "waypoints", bytes, tag)
     if len(raw) % 16:
         raise MessageError("field", f"{tag}: waypoints of {len(raw)} bytes")
     return Plan(
-        id=_id(d, "id", tag),
-        waypoints=_array(d, "waypoints", tag, len(raw) // 16, 2),
-        length=_num(d, "length", tag),
+        id=f.ident(d, "id", tag),
+        waypoints=f.float_array(d, "waypoints", tag, len(raw) // 16, 2),
+        length=f.number(d, "length", tag),
     )
 
 
 def _dec_event(d: dict[str, Any], tag: str) -> Event:
-    kind = _str(d, "kind", tag)
+    kind = f.text(d, "kind", tag)
     if kind not in _EVENT_KINDS:
         raise MessageError("field", f"{tag}: unknown event kind {kind!r}")
-    agent = _str(d, "agent", tag, "")
+    agent = f.text(d, "agent", tag, "")
     if agent and not _NAME.match(agent):
         raise MessageError("field", f"{tag}: field 'agent' is not a valid id")
     return Event(
         kind=kind,  # type: ignore[arg-type]
-        time=_num(d, "time", tag),
-        tick=_int(d, "tick", tag),
+        time=f.number(d, "time", tag),
+        tick=f.integer(d, "tick", tag),
         agent=agent,
-        detail=_str(d, "detail", tag, ""),
+        detail=f.text(d, "detail", tag, ""),
     )
 
 
 def _dec_control(d: dict[str, Any], tag: str) -> Control:
-    command = _str(d, "command", tag)
+    command = f.text(d, "command", tag)
     if command != "end":
         raise MessageError("field", f"{tag}: unknown command {command!r}")
-    return Control(command="end", reason=_str(d, "reason", tag, ""))
+    return Control(command="end", reason=f.text(d, "reason", tag, ""))
 
 
 def _dec_stats(d: dict[str, Any], tag: str) -> Stats:
-    raw = _need(d, "dropped", dict, tag)
+    raw = f.need(d, "dropped", dict, tag)
     dropped: dict[str, int] = {}
     for k, v in raw.items():
         if not isinstance(k, str) or isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise MessageError("field", f"{tag}: field 'dropped' must map reasons to counts")
         dropped[k] = v
     return Stats(
-        world=_str(d, "world", tag),
+        world=f.text(d, "world", tag),
         dropped=dropped,
-        agents=_int(d, "agents", tag),
-        tick=_int(d, "tick", tag),
-        time=_num(d, "time", tag),
+        agents=f.integer(d, "agents", tag),
+        tick=f.integer(d, "tick", tag),
+        time=f.number(d, "time", tag),
+    )
+
+
+def _dec_clock(d: dict[str, Any], tag: str) -> Clock:
+    return Clock(
+        tick=f.count(d, "tick", tag),
+        time=f.number(d, "time", tag),
+        stamp=f.number(d, "stamp", tag),
+        bodies=f.count(d, "bodies", tag),
+        tiles=f.count(d, "tiles", tag),
     )
 
 
@@ -522,6 +523,7 @@ _DECODERS: dict[str, Any] = {
     "event": _dec_event,
     "control": _dec_control,
     "stats": _dec_stats,
+    "clock": _dec_clock,
 }
 
 
