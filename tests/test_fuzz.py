@@ -155,8 +155,8 @@ def test_fuzz_world_and_agent_over_zenoh(tmp_path: Path, procs: Procs, port: int
             target = data.draw(
                 st.sampled_from(["cmd", "plan", "control", "spawn", "map", "state", "events"])
             )
-            if target in ("state", "events"):
-                key = keys.state_key(w) if target == "state" else keys.events_key(w)
+            if target in ("state", "events"):  # the state tile the agent is in (8 m tiles)
+                key = keys.state_tile_key(w, 0, 0) if target == "state" else keys.events_key(w)
                 t.publish(key, bad)
                 sent["agent"] += 1
                 return
@@ -178,7 +178,7 @@ def test_fuzz_world_and_agent_over_zenoh(tmp_path: Path, procs: Procs, port: int
         # Oversized, once per key family.
         huge = b"\xc4" + b"\x00" * (m.MAX_MESSAGE_BYTES + 16)
         t.publish(keys.cmd_key(w, "a1"), huge)
-        t.publish(keys.state_key(w), huge)
+        t.publish(keys.state_tile_key(w, 0, 0), huge)
         sent["world"] += 1
         sent["agent"] += 1
         final = sent["world"]

@@ -44,18 +44,22 @@ from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
+from world.broadcast import StateBroadcast
 from world.physics import World
 from world.record import build_record
 
-__all__ = ["WorldConfig", "WorldProcess", "serve"]
+__all__ = ["WorldConfig", "WorldProcess", "controller_radius", "serve"]
 
 _EPS = 1e-9
+_REPEAT_AFTER_SPAWN = 0.01  # [s, wall] a new agent subscribes to its tiles after its reply
 
 
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything the world process needs. Times [s]: ``dt``, ``time_limit`` simulated (``None``
-    = serve until stopped); the ``*_timeout`` ones are wall-clock bounds."""
+    = serve until stopped); the ``*_timeout`` ones are wall-clock bounds. ``tile_size`` [m] of
+    the state tiles (:mod:`world.broadcast`): ``None`` = :meth:`tile_edge`'s default from the
+    neighbour radius, 0 = no tiles (the full state to everyone)."""
 
     grid: OccupancyGrid
     name: str = keys.DEFAULT_WORLD
@@ -79,6 +83,7 @@ class WorldConfig:
     stale_after: float = 0.5
     silence_timeout: float = 5.0
     heartbeat: float = 0.25
+    tile_size: float | None = None
 
     @classmethod
     def from_scenario(
@@ -100,12 +105,35 @@ class WorldConfig:
             params=dict(scenario.controller.params),
             seed=seed,
             transport=transport,
+            tile_size=w.tile_size,
         )
+
+    def tile_edge(self) -> float:
+        """The tile size [m] in force: ``tile_size``, or twice the neighbour radius of the
+        scenario's controller (its ``neighbour_radius`` / ORCA's ``neighbor_dist``; the default
+        radius for a controller that ignores its peers), so that an agent's neighbourhood spans
+        two to three tiles each way."""
+        if self.tile_size is not None:
+            return max(0.0, self.tile_size)
+        return 2.0 * controller_radius(self.controller, self.params)
 
     @property
     def steps_per_tick(self) -> int:
         """Physics steps per broadcast, at least 1."""
         return max(1, round(1.0 / (self.rate * self.dt)))
+
+
+def controller_radius(controller: str, params: dict[str, float]) -> float:
+    """The neighbour radius [m] of ``controller`` with ``params`` (the default radius when it has
+    none, ignores its peers, or the parameters do not make sense: the agent will say why)."""
+    from swarm.control.registry import DEFAULT_CONTROLLER, params_from_mapping
+
+    try:
+        p = params_from_mapping(controller or DEFAULT_CONTROLLER, params)
+    except Exception:
+        return DEFAULT_NEIGHBOUR_RADIUS
+    r = float(getattr(p, "neighbour_radius", getattr(p, "neighbor_dist", 0.0)) or 0.0)
+    return r if r > 0 else DEFAULT_NEIGHBOUR_RADIUS
 
 
 @dataclass
@@ -170,7 +198,8 @@ class WorldProcess:
         self._hold_since: dict[str, float] = {}
         self._announced: dict[str, float] = {}
         self._last_beat = -math.inf
-        self._last_state: bytes | None = None
+        self._spawned_wall: float | None = None  # a spawn answered: repeat the tick soon
+        self._states = StateBroadcast(transport, w, config.grid.origin, config.tile_edge())
         self._rows: list[NDArray[np.float64]] = []
         self._index: dict[str, int] = {}
         self._started_wall = time.monotonic()
@@ -456,10 +485,13 @@ class WorldProcess:
                         params=dict(cfg.params),
                         neighbour_radius=DEFAULT_NEIGHBOUR_RADIUS,
                         realtime_factor=cfg.realtime_factor,
+                        tile_size=self._states.tile_size,
+                        tile_origin=self._states.origin,
                     )
                 )
             )
             self._event("spawned", req.id, f"pid {req.pid}")
+            self._spawned_wall = self.clock()
         self._pending = keep
 
     def _broadcast(self, now: float) -> None:
@@ -471,10 +503,12 @@ class WorldProcess:
                 flags[k] |= m.FLAG_ACTIVE
             if self.world.is_parked(agent_id):
                 flags[k] |= m.FLAG_PARKED
+        vmax = (
+            float(np.max(np.hypot(st.velocities[:, 0], st.velocities[:, 1]))) if len(flags) else 0.0
+        )
         msg = m.State(self.tick, st.time, st.ids, st.positions, st.velocities, st.radii, flags,
-                      stamp=time.time())  # fmt: skip
-        self._last_state = m.encode(msg)
-        self.transport.publish(keys.state_key(self.config.name), self._last_state)
+                      stamp=time.time(), vmax=vmax)  # fmt: skip
+        self._states.publish(msg)
         self._tick_wall = now
         self._last_beat = now
         for k, agent_id in enumerate(st.ids):
@@ -484,9 +518,11 @@ class WorldProcess:
 
     def _beat(self, now: float) -> None:
         """Repeat the last state while waiting, so late joiners and lost samples recover."""
-        if self._last_state is not None and now - self._last_beat >= self.config.heartbeat:
-            self.transport.publish(keys.state_key(self.config.name), self._last_state)
+        soon = self._spawned_wall is not None and now - self._spawned_wall >= _REPEAT_AFTER_SPAWN
+        if soon or now - self._last_beat >= self.config.heartbeat:
+            self._states.repeat()
             self._last_beat = now
+            self._spawned_wall = None
 
     def _advance(self, now: float) -> None:
         cfg = self.config

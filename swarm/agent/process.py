@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
 from swarm.transport.base import PendingQuery, Transport
@@ -69,6 +70,12 @@ class AgentConfig:
     still there (the token vanishing means it at once); the agent then waits for a world of the
     same name, re-spawns at its last known position, and gives up after ``world_gone_timeout``
     (exit 3 "world gone").
+
+    State tiles (:mod:`swarm.agent.tiles`): the agent receives every tile within its
+    controller's neighbour radius plus ``tile_margin`` [m] (room for the age of the data: its
+    own and its peers' motion, 2 m = two bodies at 1 m/s for ``stop_age``), lets a tile go
+    beyond ``tile_hysteresis`` [m] more, and in realtime waits at most ``tile_wait`` [s, wall]
+    for the rest of a tick.
     """
 
     id: str
@@ -90,6 +97,9 @@ class AgentConfig:
     peer_timeout: float = 3.0
     max_accel: float = 3.0
     uncertainty_cap: float = 1.0
+    tile_margin: float = 2.0
+    tile_hysteresis: float = 1.0
+    tile_wait: float = 0.01
 
     @classmethod
     def from_spec(cls, spec: AgentSpec, *, world: str, **options: Any) -> AgentConfig:
@@ -104,14 +114,6 @@ class AgentConfig:
             world=world,
             **options,
         )
-
-
-@dataclass
-class _Peer:
-    position: NDArray[np.float64]
-    velocity: NDArray[np.float64]
-    radius: float
-    time: float  # [s, simulated] the data describes
 
 
 def predict_own(
@@ -171,7 +173,8 @@ class AgentProcess:
         self.ticks_answered = 0
         self.respawns = 0
         self.ages: list[float] = []  # [s] age of the state each command was computed from
-        self._state_sub = transport.subscribe(keys.state_key(w), capacity=4)
+        self.coverage_short = 0  # ticks whose data was older than the tiles' margin covers
+        self._view: TileView | None = None  # the state tiles, once the world told their size
         self._events = transport.subscribe(keys.events_key(w), capacity=256)
         self._world_alive = transport.subscribe_liveliness(keys.world_alive_key(w), history=True)
         self._phase = "spawn"
@@ -192,7 +195,6 @@ class AgentProcess:
         self._orphan_since = 0.0
         self._backoff = 0.2
         self._last_position: tuple[float, float] | None = None
-        self._peers: dict[str, _Peer] = {}
         self._sent: list[tuple[float, NDArray[np.float64]]] = []
 
     # ------------------------------------------------------------------ main step
@@ -234,6 +236,9 @@ class AgentProcess:
             return 0.02
         if phase == "orphan":
             return self._backoff
+        if self._view is not None and self._reply is not None:
+            due = self._view.next_deadline(self._reply.mode == "lockstep") - self.clock()
+            return max(0.0, min(0.5, due))
         return 0.5
 
     def _exit(self, code: int, reason: str = "") -> int:
@@ -298,6 +303,7 @@ class AgentProcess:
                     self._exit(EXIT_NOT_ARRIVED, f"spawn refused: {msg.reason}")
                     return
                 self._reply = msg
+                self._watch_tiles(msg)
                 if self._token is None:
                     self._token = self.transport.declare_token(keys.alive_key(c.world, c.id))
                 self._query = self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout)
@@ -356,6 +362,8 @@ class AgentProcess:
         )
         params.update(c.params)
         self._controller = make_controller(name, path=path, grid=grid, params=params)
+        if self._view is not None:
+            self._view.set_reach(self._reach(float(self._controller.neighbour_radius)))
         self._phase = "run"
         self._last_state_wall = now
         self._poll_run(now)
@@ -379,17 +387,13 @@ class AgentProcess:
     def _poll_orphan(self, now: float) -> None:
         c = self.config
         back = self._world_up
-        for item in self._state_sub.drain():
-            try:
-                st = m.decode(item.payload)
-            except m.MessageError as exc:
-                self.drops.drop(exc, item.key)
-                continue
-            if isinstance(st, m.State):
-                if c.id in st.ids and self._controller is not None and st.tick >= self._last_tick:
-                    self._resume(now)  # states again, with our body: only a hiccup
-                    return
-                back = True
+        view = self._view
+        if view is not None and view.receive(self.drops, now):
+            own = view.ready(now, lockstep=False)
+            if own is not None and self._controller is not None and own.tick >= self._last_tick:
+                self._resume(now)  # states again, with our body: only a hiccup
+                return
+            back = True
         if back:
             # A restarted world has no bodies: ask again where we last were.
             if self._last_position is not None:
@@ -399,7 +403,8 @@ class AgentProcess:
             self._retry_at = now
             self._retry_delay = 0.2
             self._last_tick = -1
-            self._peers.clear()
+            if view is not None:
+                view.forget()
             self._sent.clear()
             print(f"agent {c.id}: world back; re-spawning at {self._start}", file=sys.stderr)
             return
@@ -412,35 +417,47 @@ class AgentProcess:
     # ------------------------------------------------------------------ driving
     def _poll_run(self, now: float) -> None:
         c = self.config
-        latest: m.State | None = None
-        for item in self._state_sub.drain():
-            try:
-                msg = m.decode(item.payload)
-            except m.MessageError as exc:
-                self.drops.drop(exc, item.key)
-                continue
-            if isinstance(msg, m.State) and not msg.tile:
-                latest = msg if latest is None or msg.tick >= latest.tick else latest
-        if latest is None:
+        view = self._view
+        assert view is not None and self._reply is not None
+        if view.receive(self.drops, now):
+            self._last_state_wall = now
+        elif self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
             # The token is the world's presence (its DELETE arrives at once); silence alone is
             # only a fallback, with a long timeout: a world on a loaded machine, or holding its
             # lockstep clock, can stall for seconds. Before the first state only the token tells.
-            if self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
-                self._orphan(now, f"no state for {c.world_timeout:g} s")
+            self._orphan(now, f"no state for {c.world_timeout:g} s")
             return
-        self._last_state_wall = now
-        if latest.tick <= self._last_tick:
+        latest = view.ready(now, lockstep=self._reply.mode == "lockstep")
+        if latest is None or latest.tick <= self._last_tick:
             return
-        try:
-            k = latest.ids.index(c.id)
-        except ValueError:
-            return  # not in this state yet
+        k = latest.ids.index(c.id)
         self._last_tick = latest.tick
         flags = int(latest.flags[k])
         if flags & m.FLAG_PARKED and not flags & m.FLAG_ACTIVE:
             self._exit(EXIT_NOT_ARRIVED, "declared lost by the world (its body is parked)")
             return
         self._drive(latest, k, now)
+        view.follow(float(latest.positions[k, 0]), float(latest.positions[k, 1]), latest.tick)
+
+    def _reach(self, neighbour_radius: float) -> float:
+        """How far around itself [m] the agent must receive its peers."""
+        return max(neighbour_radius, 0.0) + self.config.tile_margin
+
+    def _watch_tiles(self, reply: m.SpawnReply) -> None:
+        """Follow the state tiles the world's ``reply`` describes, around the start."""
+        c = self.config
+        geometry = (reply.tile_size, reply.tile_origin)
+        if self._view is not None and (self._view.size, self._view.origin) != geometry:
+            self._view.close()  # a restarted world with other tiles
+            self._view = None
+        if self._view is None:
+            radius = reply.neighbour_radius
+            if self._controller is not None:
+                radius = float(self._controller.neighbour_radius)
+            self._view = TileView(self.transport, c.world, c.id, size=reply.tile_size,
+                                  origin=reply.tile_origin, reach=self._reach(radius),
+                                  hysteresis=c.tile_hysteresis, wait=c.tile_wait)  # fmt: skip
+        self._view.follow(self._start[0], self._start[1], -2)
 
     def _age(self, st: m.State) -> float:
         """How old ``st`` is now [s, simulated]: the world's wall stamp against ours (0 in
@@ -470,19 +487,10 @@ class AgentProcess:
         age = self._age(latest)
         t_now = latest.time + age  # the agent's estimate of the world's time now
         self.ages.append(age)
-        for i, pid in enumerate(latest.ids):
-            if i != k:
-                self._peers[pid] = _Peer(pos[i], latest.velocities[i], float(latest.radii[i]),
-                                         latest.time)  # fmt: skip
-        ids = [pid for pid, p in self._peers.items() if t_now - p.time <= c.peer_timeout]
-        self._peers = {pid: self._peers[pid] for pid in ids}
-        if ids:
-            ppos = np.array([self._peers[i].position for i in ids])
-            pvel = np.array([self._peers[i].velocity for i in ids])
-            prad = np.array([self._peers[i].radius for i in ids])
-            pages = np.maximum(t_now - np.array([self._peers[i].time for i in ids]), 0.0)
-        else:
-            ppos, pvel, prad, pages = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+        assert self._view is not None
+        held = self._view.peers(t_now, c.peer_timeout)  # a peer unheard for peer_timeout: gone
+        ids, ppos, pvel, prad = held.ids, held.positions, held.velocities, held.radii
+        pages = np.maximum(t_now - held.times, 0.0)
         me = measured
         if c.compensation and age > 0:
             p_me, v_me = predict_own(pos[k], latest.velocities[k], latest.time, t_now, self._sent,
@@ -492,6 +500,11 @@ class AgentProcess:
             if not getattr(params, "extrapolate_peers", False):
                 ppos = ppos + pvel * pages[:, None]
             prad = prad + np.minimum(0.5 * c.max_accel * pages**2, c.uncertainty_cap)
+        if 0 < age <= c.stop_age:  # did the tiles cover every peer that can now be near?
+            shift = float(np.hypot(*(me.position - pos[k])))
+            need = float(self._controller.neighbour_radius) + latest.vmax * age + shift
+            if not self._view.covers(float(pos[k, 0]), float(pos[k, 1]), need):
+                self.coverage_short += 1
         # Every fresh peer goes to the controller, which selects its neighbours itself
         # (swarm.control.neighbours). Without compensation the agent is blind to the age of its
         # data (ages 0), so a controller that extrapolates by age does not compensate either.
@@ -525,6 +538,10 @@ class AgentProcess:
     def _poll_ack(self, now: float) -> None:
         if self._acked or now - self._ack_since > self.config.ack_timeout:
             self._exit(self._final_code, self.reason)
+
+    def traffic(self) -> tuple[int, int]:
+        """``(messages, bytes)`` of state the agent received so far."""
+        return self._view.traffic() if self._view is not None else (0, 0)
 
     def close(self) -> None:
         """Withdraw the token and close the transport."""

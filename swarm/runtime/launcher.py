@@ -184,7 +184,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         warm_caches(options.controller or scenario.controller.name)
         transport = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
         events = transport.subscribe(keys.events_key(world), capacity=100_000)
-        states = transport.subscribe(keys.state_key(world), capacity=2)
+        clock = transport.subscribe(keys.clock_key(world), capacity=2)
         alive = transport.subscribe_liveliness(keys.world_alive_key(world), history=True)
         deadline = time.monotonic() + options.world_start_timeout
         up = False
@@ -218,12 +218,12 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         )
                     elif ev.detail == "fail":
                         children.kill(ev.agent)
-                latest = states.drain()
+                latest = clock.drain()
                 if latest:
                     try:
-                        st = m.decode(latest[-1].payload)
-                        if isinstance(st, m.State):
-                            bar.update(st.time)
+                        tick = m.decode(latest[-1].payload)
+                        if isinstance(tick, m.Clock):
+                            bar.update(tick.time)
                     except m.MessageError:
                         pass
                 transport.wait(0.2)

@@ -211,7 +211,7 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
 
 _TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network")
 _MAP_KEYS = ("file", "resolution", "subdivide")
-_WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor")
+_WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor", "tile_size")
 _NETWORK_KEYS = ("delay_ms", "jitter_ms", "loss")
 _AGENT_KEYS = ("id", "start", "goal", "radius", "max_speed", "spawn_at", "fail_at")
 
@@ -284,7 +284,13 @@ def _parse_world(r: TableReader, data: Mapping[str, Any]) -> WorldSpec:
         lo_open=True,
         what="a speed-up factor > 0",
     )
-    return WorldSpec(dt=dt, rate=rate, time_limit=limit, mode=mode, realtime_factor=factor)
+    tile = None
+    if "tile_size" in tbl:
+        tile = r.number(
+            tbl, "tile_size", "world.tile_size", lo=0.0, what="metres >= 0 (0: no tiles)"
+        )
+    return WorldSpec(dt=dt, rate=rate, time_limit=limit, mode=mode, realtime_factor=factor,
+                     tile_size=tile)  # fmt: skip
 
 
 def _parse_controller(r: TableReader, data: Mapping[str, Any]) -> ControllerSpec:

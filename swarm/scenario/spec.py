@@ -50,13 +50,15 @@ class AgentSpec:
 @dataclass(frozen=True)
 class WorldSpec:
     """The world's clock. ``dt`` physics step [s]; ``rate`` state broadcasts [Hz];
-    ``time_limit`` [s, simulated]; ``mode`` "lockstep" or "realtime"."""
+    ``time_limit`` [s, simulated]; ``mode`` "lockstep" or "realtime"; ``tile_size`` [m] of the
+    state tiles (``None``: from the neighbour radius; 0: no tiles, the full state to all)."""
 
     dt: float = 0.01
     rate: float = 20.0
     time_limit: float = 120.0
     mode: str = "lockstep"
     realtime_factor: float = 1.0
+    tile_size: float | None = None
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,9 @@ class InProcBus:
 
     def __init__(self) -> None:
         self.subscriptions: list[tuple[str, Subscription, InProcTransport]] = []
+        # the same, indexed: exact keys by key, wildcard expressions in a list
+        self._exact: dict[str, list[Subscription]] = {}
+        self._wild: list[tuple[str, Subscription]] = []
         self.queryables: list[tuple[str, Queryable, InProcTransport]] = []
         self.live_subs: list[tuple[str, LivelinessSubscription, InProcTransport]] = []
         self.tokens: dict[int, tuple[str, InProcTransport]] = {}
@@ -39,6 +42,29 @@ class InProcBus:
     def endpoint(self) -> InProcTransport:
         """A new endpoint (like opening one Zenoh session)."""
         return InProcTransport(self)
+
+    def _add(self, key_expr: str, sub: Subscription, owner: InProcTransport) -> None:
+        self.subscriptions.append((key_expr, sub, owner))
+        if "*" in key_expr:
+            self._wild.append((key_expr, sub))
+        else:
+            self._exact.setdefault(key_expr, []).append(sub)
+
+    def _remove(self, subs: set[int]) -> None:
+        """Forget the subscriptions whose ``id`` is in ``subs``."""
+        self.subscriptions = [e for e in self.subscriptions if id(e[1]) not in subs]
+        self._wild = [e for e in self._wild if id(e[1]) not in subs]
+        for key in list(self._exact):
+            kept = [x for x in self._exact[key] if id(x) not in subs]
+            if kept:
+                self._exact[key] = kept
+            else:
+                del self._exact[key]
+
+    def _matching(self, key: str) -> list[Subscription]:
+        out = list(self._exact.get(key, ()))
+        out += [sub for expr, sub in self._wild if key_matches(expr, key)]
+        return out
 
     def _token_id(self) -> int:
         self._next_token += 1
@@ -99,23 +125,17 @@ class InProcTransport(Transport):
         if self.closed:
             return
         self.bus.published += 1
-        for expr, sub, _owner in self.bus.subscriptions:
-            if key_matches(expr, key):
-                sub.push(Received(key, payload))
+        for sub in self.bus._matching(key):
+            sub.push(Received(key, payload))
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         sub = Subscription(capacity)
-        entry = (key_expr, sub, self)
-        self.bus.subscriptions.append(entry)
-
-        def forget() -> None:
-            self.bus.subscriptions = [e for e in self.bus.subscriptions if e[1] is not sub]
-
-        sub.on_close = forget
+        self.bus._add(key_expr, sub, self)
+        sub.on_close = lambda: self.bus._remove({id(sub)})
         return sub
 
     def has_subscribers(self, key: str) -> bool:
-        return any(key_matches(expr, key) for expr, _sub, _owner in self.bus.subscriptions)
+        return bool(self.bus._matching(key))
 
     def serve(self, key: str, capacity: int = 1024) -> Queryable:
         q = Queryable(capacity)
@@ -158,6 +178,6 @@ class InProcTransport(Transport):
             if owner is self:
                 del bus.tokens[tid]
                 bus._liveliness(key, False)
-        bus.subscriptions = [s for s in bus.subscriptions if s[2] is not self]
+        bus._remove({id(s[1]) for s in bus.subscriptions if s[2] is self})
         bus.queryables = [q for q in bus.queryables if q[2] is not self]
         bus.live_subs = [s for s in bus.live_subs if s[2] is not self]

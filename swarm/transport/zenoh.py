@@ -281,7 +281,7 @@ class ZenohTransport(Transport):
 
         def undeclare() -> None:
             with contextlib.suppress(zenoh.ZError):
-                zs.undeclare()
+                zs.undeclare()  # type: ignore[no-untyped-call]
 
         sub.on_close = undeclare
         return sub

@@ -72,8 +72,10 @@ def float_array(d: dict[str, Any], key: str, tag: str, n: int, per: int) -> NDAr
         raise MessageError(
             "field", f"{tag}: field {key!r} has {len(raw)} bytes, want {n * per * 8}"
         )
-    a = np.frombuffer(raw, dtype="<f8").astype(np.float64)
-    if not np.all(np.isfinite(a)):
+    a = np.frombuffer(raw, dtype="<f8")  # read-only, no copy (a native float64 here)
+    if a.dtype != np.float64:
+        a = a.astype(np.float64)
+    if not np.isfinite(a).all():
         raise MessageError("nonfinite", f"{tag}: field {key!r} has NaN or inf")
     return a.reshape((n, per) if per > 1 else (n,))
 

@@ -107,13 +107,14 @@ class State:
     stamp: float = 0.0
     tiles: int = 0
     near: int = 0
-    order: NDArray[np.uint32] | None = None
+    order: NDArray[np.uint32] = field(default_factory=lambda: np.zeros(0, dtype=np.uint32))
     vmax: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.ids)
-        order = np.arange(n, dtype=np.uint32) if self.order is None else self.order
-        order = np.ascontiguousarray(np.asarray(order, dtype=np.uint32).reshape(n))
+        order = np.asarray(self.order, dtype=np.uint32)
+        order = np.ascontiguousarray(np.arange(n, dtype=np.uint32) if order.size == 0 else order)
+        order = order.reshape(n)
         order.setflags(write=False)
         object.__setattr__(self, "order", order)
         object.__setattr__(self, "ids", tuple(self.ids))
@@ -369,9 +370,9 @@ def _dec_state(d: dict[str, Any], tag: str) -> State:
     )
 
 
-def _order(d: dict[str, Any], tag: str, n: int) -> NDArray[np.uint32] | None:
+def _order(d: dict[str, Any], tag: str, n: int) -> NDArray[np.uint32]:
     if "order" not in d:
-        return None
+        return np.zeros(0, dtype=np.uint32)
     raw = f.need(d, "order", bytes, tag)
     if len(raw) != 4 * n:
         raise MessageError("field", f"{tag}: field 'order' has {len(raw)} bytes, want {4 * n}")

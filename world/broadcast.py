@@ -1,0 +1,66 @@
+"""The world's state broadcast: one message per tile, the full state while anyone listens.
+
+Each tick :meth:`StateBroadcast.publish` sends the tick's :class:`~swarm.wire.messages.State`
+
+* per non-empty tile to ``swarm/<w>/state/<tx>/<ty>`` (:func:`swarm.wire.tiles.encode_tiles`:
+  each with the tick's tile count and its neighbourhood mask), so that what an agent receives is
+  bounded by the bodies around it, not by the size of the swarm;
+* whole to ``swarm/<w>/state``, only while someone subscribes to that key (observers, tools and
+  tests that want every body in one message; Zenoh's matching status tells);
+* and then a :class:`~swarm.wire.messages.Clock` to ``swarm/<w>/clock``.
+
+With ``tile_size`` 0 there are no tiles: the full state goes out every tick (the all-to-all data
+plane, kept for comparison). :meth:`repeat` sends the last tick again (the world's heartbeat
+while it waits).
+"""
+
+from __future__ import annotations
+
+from swarm.transport.base import Transport
+from swarm.wire import keys
+from swarm.wire import messages as m
+from swarm.wire.tiles import encode_tiles
+
+__all__ = ["StateBroadcast"]
+
+
+class StateBroadcast:
+    """The state publisher of world ``name`` (see the module docstring).
+
+    Args:
+        transport: where to publish.
+        name: the world's name.
+        origin: tile origin [m, world frame] (the map origin).
+        tile_size: tile edge [m]; 0 = no tiles, the full state only.
+    """
+
+    def __init__(
+        self, transport: Transport, name: str, origin: tuple[float, float], tile_size: float
+    ) -> None:
+        self.transport = transport
+        self.name = name
+        self.origin = origin
+        self.tile_size = tile_size
+        self.tiles = 0  # tile messages of the last tick
+        self._full_key = keys.state_key(name)
+        self._last: list[tuple[str, bytes]] = []
+
+    def publish(self, state: m.State) -> None:
+        """Send ``state`` (the full state of one tick) as the module docstring says."""
+        out: list[tuple[str, bytes]] = []
+        if self.tile_size > 0:
+            for (tx, ty), data in encode_tiles(state, self.origin, self.tile_size):
+                out.append((keys.state_tile_key(self.name, tx, ty), data))
+        self.tiles = len(out)
+        if self.tile_size <= 0 or self.transport.has_subscribers(self._full_key):
+            out.append((self._full_key, m.encode(state)))
+        clock = m.Clock(state.tick, state.time, state.stamp, len(state.ids), self.tiles)
+        out.append((keys.clock_key(self.name), m.encode(clock)))
+        for key, data in out:
+            self.transport.publish(key, data)
+        self._last = out
+
+    def repeat(self) -> None:
+        """Send the last tick again."""
+        for key, data in self._last:
+            self.transport.publish(key, data)
