@@ -47,6 +47,7 @@ from swarm.wire import messages as m
 from world.broadcast import StateBroadcast
 from world.physics import World
 from world.record import build_record
+from world.timeliness import Timeliness
 
 __all__ = ["WorldConfig", "WorldProcess", "controller_radius", "serve"]
 
@@ -204,6 +205,9 @@ class WorldProcess:
         self._index: dict[str, int] = {}
         self._started_wall = time.monotonic()
         self._ended_wall: float | None = None
+        period = 1.0 / (config.rate * config.realtime_factor)
+        self.timeliness = Timeliness(period, 0.5 * period, config.silence_timeout)
+        self._born = clock()  # on the injectable clock, for the start-up time
         self._map_bytes = m.encode(m.MapData.from_grid(config.grid))
 
     # ------------------------------------------------------------------ properties
@@ -214,6 +218,12 @@ class WorldProcess:
 
     def _running(self) -> list[_Agent]:
         return [a for a in self.agents.values() if a.status == "running"]
+
+    def _paced(self) -> bool:
+        """Whether the wall clock paces the ticks: realtime once the clock started (before, the
+        world waits for the agents due at the start, as in lockstep), or nobody is driving."""
+        started = self.timeliness.started is not None
+        return (self.config.mode == "realtime" and started) or not self._running()
 
     # ------------------------------------------------------------------ main step
     def poll(self) -> bool:
@@ -253,7 +263,7 @@ class WorldProcess:
 
     def next_wakeup(self) -> float:
         """Wall seconds the driver may sleep before the next :meth:`poll` is due."""
-        if self.config.mode == "realtime" or not self._running():
+        if self._paced():
             period = 1.0 / (self.config.rate * self.config.realtime_factor)
             return max(0.0, min(0.05, self._tick_wall + period - self.clock()))
         return 0.05
@@ -274,8 +284,10 @@ class WorldProcess:
                 continue
             if msg.tick < a.answered:
                 continue
+            current = msg.tick == self.tick and msg.tick > a.answered
             if self.config.mode == "realtime" and msg.tick == self.tick:
                 self.latencies.append(now - self._tick_wall)
+            self.timeliness.on_command(a.id, current=current)
             a.answered = msg.tick
             a.last_wall = now
             a.velocity = msg.velocity
@@ -341,13 +353,15 @@ class WorldProcess:
             q.reply(m.encode(st))
 
     def _check_silence(self, now: float) -> None:
-        """Realtime: a running agent silent for ``silence_timeout`` [s, wall] is lost."""
-        cfg = self.config
-        if cfg.mode != "realtime":
+        """Realtime: a running agent silent for ``silence_timeout`` [s, wall] while the world
+        kept time is lost (hung); on an overloaded machine it is only late
+        (:mod:`world.timeliness`)."""
+        if self.config.mode != "realtime":
             return
-        for a in self._running():
-            if a.answered >= 0 and now - a.last_wall > cfg.silence_timeout:
-                self._finish(a, "lost", "lost", f"no command for {now - a.last_wall:.1f} s")
+        talking = [a.id for a in self._running() if a.answered >= 0]
+        for agent_id, silent in self.timeliness.silence(talking, now):
+            a = self.agents[agent_id]
+            self._finish(a, "lost", "lost", f"no command for {silent:.1f} s (the world kept time)")
 
     def _read_spawns(self) -> list[tuple[m.SpawnRequest, IncomingQuery]]:
         out = []
@@ -388,7 +402,8 @@ class WorldProcess:
                 if spec.id in requested:
                     continue
                 self._announce(spec.id, "spawn", now)
-                if self.config.mode == "lockstep" and not self._timed_out(spec.id, now, "spawn"):
+                wait = self.config.mode == "lockstep" or self.timeliness.started is None
+                if wait and not self._timed_out(spec.id, now, "spawn"):
                     hold = True
             a = self.agents.get(spec.id)
             if (
@@ -432,7 +447,7 @@ class WorldProcess:
 
     def _tick_done(self, now: float) -> bool:
         cfg = self.config
-        if cfg.mode == "realtime" or not self._running():
+        if self._paced():
             period = 1.0 / (cfg.rate * cfg.realtime_factor)
             return now - self._tick_wall >= period
         waited = now - self._tick_wall
@@ -511,10 +526,14 @@ class WorldProcess:
         self._states.publish(msg)
         self._tick_wall = now
         self._last_beat = now
-        for k, agent_id in enumerate(st.ids):
-            idx = self._index.setdefault(agent_id, len(self._index))
-            p, v = st.positions[k], st.velocities[k]
-            self._rows.append(np.array([st.time, idx, p[0], p[1], v[0], v[1]]))
+        if st.ids:  # one block per tick: (t, agent index, x, y, vx, vy) per body
+            idx = [self._index.setdefault(agent_id, len(self._index)) for agent_id in st.ids]
+            block = np.empty((len(idx), 6))
+            block[:, 0] = st.time
+            block[:, 1] = idx
+            block[:, 2:4] = st.positions
+            block[:, 4:6] = st.velocities
+            self._rows.append(block)
 
     def _beat(self, now: float) -> None:
         """Repeat the last state while waiting, so late joiners and lost samples recover."""
@@ -526,6 +545,13 @@ class WorldProcess:
 
     def _advance(self, now: float) -> None:
         cfg = self.config
+        t = self.timeliness
+        if t.started is None:
+            t.start(now, self._born)
+            n = len(self._running())
+            self._event("started", "", f"{n} agents ready after {t.startup or 0.0:.1f} s")
+        late = now - self._tick_wall - t.period if cfg.mode == "realtime" else 0.0
+        t.on_tick([a.id for a in self._running()], late)
         ids: list[str] = []
         vel: list[tuple[float, float]] = []
         for a in self._running():
@@ -584,7 +610,9 @@ class WorldProcess:
     # ------------------------------------------------------------------ results
     def record(self) -> RunRecord:
         """The :class:`~swarm.results.record.RunRecord` of the run so far."""
-        return build_record(self)
+        rec = build_record(self)
+        rec.extra.update(self.timeliness.extra())
+        return rec
 
     def close(self) -> None:
         """Withdraw the world's token and close the transport."""

@@ -21,7 +21,7 @@ def build_record(p: WorldProcess) -> RunRecord:
     cfg = p.config
     end = p._ended_wall if p._ended_wall is not None else time.monotonic()
     ids = sorted(p._index, key=p._index.__getitem__)
-    rows = np.array(p._rows) if p._rows else np.zeros((0, 6))
+    rows = np.vstack(p._rows) if p._rows else np.zeros((0, 6))
     outcomes = []
     for a in p.agents.values():
         o = AgentOutcome(

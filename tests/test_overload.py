@@ -1,0 +1,110 @@
+"""Graceful overload, stepped by hand in-process with a fake wall clock: a starved agent is late,
+not lost; a hung one (silent while the world keeps time) is lost; a realtime world starts its
+clock only once the agents due at the start are ready."""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import OPEN_MAP
+
+from swarm.agent.process import AgentConfig, AgentProcess
+from swarm.core.maps import load_map
+from swarm.scenario.spec import AgentSpec
+from swarm.transport.inproc import InProcBus
+from swarm.wire import keys
+from swarm.wire import messages as m
+from world.process import WorldConfig, WorldProcess
+
+
+def _setup(
+    t: list[float], schedule: tuple[AgentSpec, ...] = ()
+) -> tuple[InProcBus, WorldProcess, WorldConfig]:
+    bus = InProcBus()
+    cfg = WorldConfig(load_map(OPEN_MAP, resolution=0.1), name="o", mode="realtime",
+                      time_limit=None, end_when_done=False, schedule=schedule)  # fmt: skip
+    return bus, WorldProcess(cfg, bus.endpoint(), clock=lambda: t[0]), cfg
+
+
+def _agent(bus: InProcBus, t: list[float], agent_id: str, y: float) -> AgentProcess:
+    cfg = AgentConfig(agent_id, (3.0, y), (20.0, y), controller="flow", world="o")
+    return AgentProcess(cfg, bus.endpoint(), clock=lambda: t[0])
+
+
+def _speed(world: WorldProcess, agent_id: str) -> float:
+    st = world.world.state()
+    return float(np.hypot(*st.velocities[st.ids.index(agent_id)]))
+
+
+def test_a_starved_agent_is_late_not_lost_and_a_hung_one_is_lost() -> None:
+    t = [0.0]
+    bus, world, cfg = _setup(t)
+    slow, hung = _agent(bus, t, "slow", 3.0), _agent(bus, t, "hung", 6.0)
+    try:
+        while min(_speed(world, a) if a in world.world else 0.0 for a in ("slow", "hung")) < 0.5:
+            world.poll()
+            assert slow.poll() is None and hung.poll() is None
+            t[0] += 0.01
+            assert t[0] < 30
+        # Overload: the world itself polls only every 0.3 s (a tick period is 0.05 s) and
+        # neither agent runs for 12 s: both are braked, neither is lost.
+        t0 = t[0]
+        while t[0] < t0 + 12.0:
+            t[0] += 0.3
+            world.poll()
+        assert world.agents["slow"].status == "running"
+        assert world.agents["hung"].status == "running"
+        assert _speed(world, "slow") < 1e-6 and _speed(world, "hung") < 1e-6  # watchdog
+        assert world.timeliness.world_late_ticks > 0
+        # The machine recovers: the world keeps time again. "slow" answers, if only now and
+        # then (every 2 s, late); "hung" never does: lost after silence_timeout of on-time world.
+        t1 = t[0]
+        next_answer = t[0]
+        while world.agents["hung"].status == "running" and t[0] < t1 + 20:
+            world.poll()
+            if t[0] >= next_answer:
+                assert slow.poll() is None
+                next_answer = t[0] + 2.0
+            t[0] += 0.01
+        assert world.agents["hung"].status == "lost"
+        assert t[0] - t1 >= cfg.silence_timeout
+        assert "kept time" in (world.agents["hung"].reason or "")
+        assert world.agents["slow"].status == "running"
+    finally:
+        slow.close()
+        hung.close()
+        world.close()
+
+
+def test_the_realtime_clock_starts_once_the_agents_due_are_ready() -> None:
+    t = [0.0]
+    specs = tuple(AgentSpec(f"r{k}", (3.0, 3.0 + 3 * k), (20.0, 3.0 + 3 * k)) for k in range(3))
+    bus, world, _cfg = _setup(t, specs)
+    watcher = bus.endpoint()
+    events = watcher.subscribe(keys.events_key("o"), capacity=1000)
+    agents: list[AgentProcess] = []
+    try:
+        for k in range(300):  # 3 s: the processes start one after the other, slowly
+            if k in (0, 100, 200):
+                agents.append(_agent(bus, t, f"r{len(agents)}", 3.0 + 3 * len(agents)))
+            world.poll()
+            for a in agents:
+                assert a.poll() is None
+            t[0] += 0.01
+            if len(agents) < 3:
+                assert world.tick == 0 and world.time == 0.0  # held at the start
+        for _ in range(100):
+            world.poll()
+            for a in agents:
+                a.poll()
+            t[0] += 0.01
+        assert world.tick > 0
+        started = [m.decode(e.payload) for e in events.drain()]
+        started = [e for e in started if isinstance(e, m.Event) and e.kind == "started"]
+        assert len(started) == 1 and "3 agents ready" in started[0].detail
+        extra = world.record().extra
+        assert 2.0 <= extra["startup_s"] < 3.5
+        assert extra["ticks_answered"]["expected"] > 0
+    finally:
+        for a in agents:
+            a.close()
+        world.close()
