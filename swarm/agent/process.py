@@ -52,7 +52,7 @@ from swarm.transport.base import PendingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
 
-__all__ = ["AgentConfig", "AgentProcess", "predict_own", "run_agent"]
+__all__ = ["AgentConfig", "AgentProcess", "predict_own", "report_exit", "run_agent"]
 
 
 @dataclass(frozen=True)
@@ -566,6 +566,16 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
             agent.transport.wait(agent.next_wakeup())
     finally:
         agent.close()
+    return report_exit(agent, code)
+
+
+def report_exit(agent: AgentProcess, code: int) -> int:
+    """Say on stderr how ``agent`` ended: bad messages dropped, impairment, data ages, the
+    reason when it did not arrive, and one ``swarm-agent-stats {json}`` line (ticks answered,
+    state messages and bytes received, uncovered ticks, tile subscription changes: what the
+    benchmarks read). Returns ``code``."""
+    import json
+
     if agent.drops.total:
         print(f"agent {agent.config.id}: dropped {agent.drops.total} bad messages "
               f"{agent.drops.counts}", file=sys.stderr)  # fmt: skip
@@ -580,6 +590,11 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
         ages = np.array(agent.ages) * 1e3
         print(f"agent {agent.config.id}: data age median {np.median(ages):.0f} ms, "
               f"p99 {np.percentile(ages, 99):.0f} ms", file=sys.stderr)  # fmt: skip
+    msgs, nbytes = agent.traffic()
+    stats = {"id": agent.config.id, "ticks": agent.ticks_answered, "msgs": msgs, "bytes": nbytes,
+             "coverage_short": agent.coverage_short,
+             "tile_changes": agent._view.changes if agent._view is not None else 0}  # fmt: skip
+    print(f"swarm-agent-stats {json.dumps(stats)}", file=sys.stderr)
     if code != EXIT_OK:
         print(f"swarm agent {agent.config.id}: {agent.reason}", file=sys.stderr)
     return code

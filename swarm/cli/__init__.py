@@ -19,7 +19,7 @@ from importlib import import_module
 
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, InputError
 
-COMMANDS = ("run", "demo", "world", "agent", "router", "plan", "bench")
+COMMANDS = ("run", "demo", "world", "agent", "agent-host", "router", "plan", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,9 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         try:
-            module = import_module(f"swarm.cli.{name}")
+            module = import_module(f"swarm.cli.{name.replace('-', '_')}")
         except ModuleNotFoundError as exc:
-            if exc.name != f"swarm.cli.{name}":
+            if exc.name != f"swarm.cli.{name.replace('-', '_')}":
                 raise
             continue  # command not built yet
         module.register(sub)

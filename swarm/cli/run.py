@@ -63,6 +63,14 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="agents do not compensate the age of their data (for the fault benchmark)",
     )
+    p.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="host K agents per OS process (swarm agent-host) instead of one process per agent "
+        "(1, the default)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
@@ -84,7 +92,7 @@ def main(args: argparse.Namespace) -> int:
         result = run_scenario(
             scenario, out=Path(args.out) if args.out else None, seed=args.seed,
             transport=args.transport, progress=not args.no_progress,
-            compensation=not args.no_compensation,
+            compensation=not args.no_compensation, agents_per_process=args.agents_per_process,
         )  # fmt: skip
     except RuntimeError as exc:
         import sys

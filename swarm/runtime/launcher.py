@@ -5,7 +5,14 @@ never hear each other. It starts ``python -m swarm world`` (listening on that po
 run folder), connects its own Zenoh session to it, and then follows the world's ``schedule``
 events: ``spawn`` starts ``python -m swarm agent`` for that agent (runtime injection, honouring
 ``spawn_at``), ``fail`` SIGKILLs that agent's process (``fail_at``). In lockstep the world holds
-its clock until each of these has happened, so the run stays deterministic.
+its clock until each of these has happened, so the run stays deterministic; a realtime world
+holds it at the start until the agents due then are ready.
+
+Starts are paced (:class:`swarm.runtime.pacing.StartQueue`: a few processes in their start-up
+at a time, not a storm) and the start-up time is printed when the clock starts. With
+``agents_per_process`` K > 1 the scenario's agents go, in order, K to a ``python -m swarm
+agent-host`` process (:mod:`swarm.agent.host`), started when its first agent is due; the host
+starts and drops its agents on the world's schedule itself.
 
 Every child is started in its own session and kept in :class:`Children`; whatever happens
 (end, Ctrl-C, SIGTERM, an exception in the launcher) every child still running is terminated,
@@ -26,6 +33,7 @@ from pathlib import Path
 from types import FrameType
 
 from swarm.results.report import load_report
+from swarm.runtime.pacing import StartQueue
 from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.wire import keys
 from swarm.wire import messages as m
@@ -43,7 +51,8 @@ def free_port() -> int:
 @dataclass(frozen=True)
 class LaunchOptions:
     """How to launch: ``out`` run folder, ``seed``, optional overrides already applied to the
-    scenario except ``controller`` (passed to the world), ``progress`` bar on stderr."""
+    scenario except ``controller`` (passed to the world), ``progress`` bar on stderr,
+    ``agents_per_process`` (1: one process per agent; K: agent hosts of K)."""
 
     out: Path
     seed: int = 0
@@ -51,6 +60,7 @@ class LaunchOptions:
     progress: bool = True
     world_start_timeout: float = 60.0
     compensation: bool = True
+    agents_per_process: int = 1
 
 
 class Children:
@@ -116,9 +126,7 @@ def _python() -> list[str]:
     return [sys.executable, "-m", "swarm"]
 
 
-def _agent_argv(
-    spec: AgentSpec, world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
-) -> list[str]:
+def _common_argv(scenario: Scenario, options: LaunchOptions) -> list[str]:
     net = scenario.network
     extra = ["--seed", str(options.seed)]
     if net.delay_ms or net.jitter_ms or net.loss:
@@ -126,6 +134,21 @@ def _agent_argv(
                   "--net-loss", repr(net.loss)]  # fmt: skip
     if not options.compensation:
         extra.append("--no-compensation")
+    return extra
+
+
+def _host_argv(
+    ids: list[str], world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
+) -> list[str]:
+    return [*_python(), "agent-host", "--scenario", str(scenario.source), "--agents",
+            ",".join(ids), "--name", world, "--connect", endpoint,
+            *_common_argv(scenario, options)]  # fmt: skip
+
+
+def _agent_argv(
+    spec: AgentSpec, world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
+) -> list[str]:
+    extra = _common_argv(scenario, options)
     return [
         *_python(), "agent",
         "--id", spec.id,
@@ -158,6 +181,17 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
     logs = out / "logs"
     children = Children()
     specs = {a.id: a for a in scenario.agents}
+    k = max(1, options.agents_per_process)
+    order = [a.id for a in scenario.agents]
+    groups = {f"host-{g + 1}": order[i : i + k] for g, i in enumerate(range(0, len(order), k))}
+    process_of = {a: (name if k > 1 else a) for name, ids in groups.items() for a in ids}
+
+    def start(name: str) -> None:
+        if k > 1:
+            argv = _host_argv(groups[name], world, endpoint, scenario, options)
+        else:
+            argv = _agent_argv(specs[name], world, endpoint, scenario, options)
+        children.start(name, argv, logs / f"{name}.log")
 
     def on_term(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt
@@ -198,7 +232,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                     f"{options.world_start_timeout:g} s (see {logs / 'world.log'})"
                 )
             transport.wait(0.1)
-        started: set[str] = set()
+        queue = StartQueue(start)
         limit = scenario.world.time_limit
         with _Progress(options.progress, limit, scenario.name) as bar:
             while wproc.poll() is None:
@@ -207,17 +241,19 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         ev = m.decode(item.payload)
                     except m.MessageError:
                         continue
-                    if not isinstance(ev, m.Event) or ev.kind != "schedule":
+                    if not isinstance(ev, m.Event):
                         continue
-                    if ev.detail == "spawn" and ev.agent in specs and ev.agent not in started:
-                        started.add(ev.agent)
-                        children.start(
-                            ev.agent,
-                            _agent_argv(specs[ev.agent], world, endpoint, scenario, options),
-                            logs / f"{ev.agent}.log",
-                        )
-                    elif ev.detail == "fail":
-                        children.kill(ev.agent)
+                    if ev.kind == "started":
+                        bar.note(f"start-up: {ev.detail} ({queue.starting} still starting)")
+                    elif ev.kind == "spawned" and ev.agent in process_of:
+                        queue.spawned(process_of[ev.agent])
+                    elif ev.kind != "schedule" or ev.agent not in process_of:
+                        continue
+                    elif ev.detail == "spawn":
+                        queue.want(process_of[ev.agent])
+                    elif ev.detail == "fail" and k == 1:
+                        children.kill(ev.agent)  # a host drops its failing agent itself
+                queue.pump()
                 latest = clock.drain()
                 if latest:
                     try:
@@ -270,6 +306,13 @@ class _Progress:
             self._task = bar.add_task(self.name, total=self.limit)
             self._bar = bar
         return self
+
+    def note(self, text: str) -> None:
+        """Say ``text`` on stderr (above the bar)."""
+        if self._bar is not None:
+            self._bar.console.print(text)  # type: ignore[attr-defined]
+        else:
+            print(f"swarm run: {text}", file=sys.stderr, flush=True)
 
     def update(self, t: float) -> None:
         if self._bar is not None:

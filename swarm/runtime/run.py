@@ -64,6 +64,7 @@ def run_scenario(
     compensation: bool = True,
     write: bool = True,
     plot: bool = True,
+    agents_per_process: int = 1,
 ) -> RunResult:
     """Run ``scenario`` (overrides already applied) to its end.
 
@@ -77,11 +78,18 @@ def run_scenario(
         write: write the run folder (in-process runs only; a process run always writes it).
         plot: draw ``trajectories.png`` in the folder (in-process runs only; the world process
             always draws it).
+        agents_per_process: process runs: 1 = one OS process per agent; K > 1 = agent hosts
+            of K agents each (:mod:`swarm.agent.host`).
 
     Raises:
         InputError: an unknown transport, or a process run of a scenario without a file.
         RuntimeError: the world process failed.
     """
+    if agents_per_process < 1:
+        raise InputError(
+            f"must be >= 1, got {agents_per_process}", field="--agents-per-process",
+            fix="1 runs one process per agent; K > 1 hosts K agents per process",
+        )  # fmt: skip
     if transport not in TRANSPORTS:
         raise InputError(
             f"unknown transport {transport!r}",
@@ -116,6 +124,7 @@ def run_scenario(
             controller=scenario.controller.name,
             progress=progress,
             compensation=compensation,
+            agents_per_process=agents_per_process,
         ),
     )
     return RunResult(folder, report)
