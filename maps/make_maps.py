@@ -88,12 +88,20 @@ def crossing() -> Grid:
     return occ
 
 
+def hall() -> Grid:
+    """60 m x 40 m, outer wall only, drawn at 0.2 m per cell (300 x 200 px; the one synthetic
+    map meant for ``resolution = 0.2``: a hundred agents each keep the map, its inflation and its
+    clearance field, which at 0.1 m would cost each 4 times the memory for nothing)."""
+    return _room(60.0, 40.0)[::2, ::2].copy()
+
+
 MAPS: dict[str, Callable[[], Grid]] = {
     "paper_fig2.png": paper_fig2,
     "open.png": open_field,
     "corridor.png": corridor,
     "doorway.png": doorway,
     "crossing.png": crossing,
+    "hall.png": hall,
 }
 
 

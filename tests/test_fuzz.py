@@ -156,7 +156,8 @@ def test_fuzz_world_and_agent_over_zenoh(tmp_path: Path, procs: Procs, port: int
                 st.sampled_from(["cmd", "plan", "control", "spawn", "map", "state", "events"])
             )
             if target in ("state", "events"):  # the state tile the agent is in (8 m tiles)
-                key = keys.state_tile_key(w, 0, 0) if target == "state" else keys.events_key(w)
+                key = (keys.state_tile_key(w, 0, 0) if target == "state"
+                       else keys.agent_events_key(w, "a1"))  # fmt: skip
                 t.publish(key, bad)
                 sent["agent"] += 1
                 return

@@ -9,7 +9,9 @@ Each tick :meth:`StateBroadcast.publish` sends the tick's :class:`~swarm.wire.me
   tests that want every body in one message; Zenoh's matching status tells);
 * and then a :class:`~swarm.wire.messages.Clock` to ``swarm/<w>/clock``.
 
-With ``tile_size`` 0 there are no tiles: the full state goes out every tick (the all-to-all data
+Every state message may be dropped under congestion (a slow receiver's link must not stall the
+world; the next tick supersedes it, and lockstep's heartbeat repeats it). With ``tile_size`` 0
+there are no tiles: the full state goes out every tick (the all-to-all data
 plane, kept for comparison). :meth:`repeat` sends the last tick again (the world's heartbeat
 while it waits).
 """
@@ -57,10 +59,10 @@ class StateBroadcast:
         clock = m.Clock(state.tick, state.time, state.stamp, len(state.ids), self.tiles)
         out.append((keys.clock_key(self.name), m.encode(clock)))
         for key, data in out:
-            self.transport.publish(key, data)
+            self.transport.publish(key, data, droppable=True)
         self._last = out
 
     def repeat(self) -> None:
         """Send the last tick again."""
         for key, data in self._last:
-            self.transport.publish(key, data)
+            self.transport.publish(key, data, droppable=True)

@@ -376,6 +376,7 @@ class WorldProcess:
                 q.reply_error(f"expected a spawn request, got {msg.TAG}")
                 continue
             out.append((msg, q))
+            self._event("schedule", msg.id, "requested")  # its process is up (the launcher paces)
         return out
 
     # ------------------------------------------------------------------ the clock
@@ -586,7 +587,13 @@ class WorldProcess:
 
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
-        self.transport.publish(keys.events_key(self.config.name), m.encode(ev))
+        data = m.encode(ev)
+        w = self.config.name
+        self.transport.publish(keys.events_key(w), data)
+        if agent_id and kind != "schedule":
+            self.transport.publish(keys.agent_events_key(w, agent_id), data)
+        elif kind in ("started", "ended"):
+            self.transport.publish(keys.run_events_key(w), data)
 
     def _end(self, reason: str) -> None:
         if self.finished:

@@ -175,7 +175,10 @@ class AgentProcess:
         self.ages: list[float] = []  # [s] age of the state each command was computed from
         self.coverage_short = 0  # ticks whose data was older than the tiles' margin covers
         self._view: TileView | None = None  # the state tiles, once the world told their size
-        self._events = transport.subscribe(keys.events_key(w), capacity=256)
+        self._events = (  # its own events and the run's, not every agent's
+            transport.subscribe(keys.agent_events_key(w, config.id), capacity=256),
+            transport.subscribe(keys.run_events_key(w), capacity=16),
+        )
         self._world_alive = transport.subscribe_liveliness(keys.world_alive_key(w), history=True)
         self._phase = "spawn"
         self._started = clock()
@@ -248,7 +251,7 @@ class AgentProcess:
 
     def _read_events(self) -> None:
         c = self.config
-        for item in self._events.drain():
+        for item in [x for sub in self._events for x in sub.drain()]:
             try:
                 ev = m.decode(item.payload)
             except m.MessageError as exc:

@@ -25,7 +25,7 @@ margin while starved), it subscribes to every tile until it finds itself again.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,11 +67,9 @@ class PeerArrays:
     times: NDArray[np.float64]
 
 
-@dataclass
-class _Tick:
-    parts: dict[str, m.State] = field(default_factory=dict)  # tile name -> message
-    first: float = 0.0  # wall time [s] the first part came
-    own: m.State | None = None  # the part with the agent's own body
+_NEWEST = 2
+"""Messages decoded per tile subscription and receive (the newest ones): after a stall the
+older ticks of a tile are superseded, decoding them would only make a starved agent slower."""
 
 
 @dataclass
@@ -122,7 +120,9 @@ class TileView:
         self.subs: dict[TileId, _Watched] = {}
         self.changes = 0  # tile subscriptions made or ended
         self.held: dict[str, m.State] = {}  # tile name -> its newest message (peers)
-        self._ticks: dict[int, _Tick] = {}
+        self._latest: dict[str, m.State] = {}  # tile name -> its newest message not yet held
+        self._own: dict[int, tuple[m.State, float]] = {}  # tick -> (own part, wall time it came)
+        self._newest = -1  # newest tick of any part
         self._done = -1  # last tick handed out
         self._anchor: tuple[float, float] | None = None
         self._all: Subscription | None = None  # every tile (or the full state)
@@ -205,11 +205,16 @@ class TileView:
 
     # ------------------------------------------------------------------ receiving
     def receive(self, drops: m.DropCounter, now: float) -> bool:
-        """Take in everything received; ``True`` if any state came (the world is there)."""
+        """Take in what was received (the :data:`_NEWEST` newest messages of each tile); ``True``
+        if any state came (the world is there)."""
         got = False
-        me = self.agent_id
         for sub in self._subscriptions():
-            for item in sub.drain():
+            items = sub.drain()
+            if not items:
+                continue
+            if sub is not self._all:
+                items = items[-_NEWEST:]
+            for item in items:
                 try:
                     msg = m.decode(item.payload)
                 except m.MessageError as exc:
@@ -219,58 +224,63 @@ class TileView:
                     drops.drop(m.MessageError("type", f"{msg.TAG} on a state key"), item.key)
                     continue
                 got = True
-                if msg.tick <= self._done:
-                    continue  # a repeat of a tick already driven
-                t = self._ticks.get(msg.tick)
-                if t is None:
-                    t = self._ticks[msg.tick] = _Tick(first=now)
-                t.parts[msg.tile] = msg
-                if t.own is None and me in msg.ids:
-                    t.own = msg
+                self._offer(msg, now)
         return got
+
+    def _offer(self, msg: m.State, now: float) -> None:
+        if msg.tick <= self._done:
+            return  # a repeat of a tick already driven
+        self._newest = max(self._newest, msg.tick)
+        old = self._latest.get(msg.tile)
+        if old is None or msg.tick >= old.tick:
+            self._latest[msg.tile] = msg
+        if msg.tick not in self._own and self.agent_id in msg.ids:
+            self._own[msg.tick] = (msg, now)
 
     def forget(self) -> None:
         """Drop every tick received and every peer (the world restarted: ticks begin anew)."""
-        self._ticks.clear()
+        self._latest.clear()
+        self._own.clear()
         self.held.clear()
         self._done = -1
+        self._newest = -1
 
     def ready(self, now: float, lockstep: bool) -> m.State | None:
         """The message holding the agent's own body for the newest tick that is ready to drive
-        (module docstring), its peers taken in; ``None`` while nothing is."""
-        best = -1
-        for k, t in self._ticks.items():
-            if t.own is not None and k > best:
-                best = k
-        if best < 0:
+        (module docstring), its peers taken in; ``None`` while nothing is. A tile counts as
+        come for tick ``k`` when a message of tick ``k`` or newer came from it."""
+        if not self._own:
             self._note_without_own()
             return None
-        t = self._ticks[best]
-        assert t.own is not None
-        expected = self._expected(t.own)
+        k = max(self._own)
+        own, first = self._own[k]
         limit = self.lockstep_wait if lockstep else self.wait
-        if not expected <= t.parts.keys() and now - t.first < limit:
-            return None
+        latest = self._latest
+        for name in self._expected(own):
+            part = latest.get(name)
+            if (part is None or part.tick < k) and now - first < limit:
+                return None
         self._without_own = 0
         self._look_everywhere(False)
-        for k in sorted(x for x in self._ticks if x <= best):
-            self.held.update(self._ticks.pop(k).parts)
-        self._clear_empty(t.own)
-        self._done = best
-        return t.own
+        self.held.update(latest)
+        self._latest = {}
+        self._own = {t: v for t, v in self._own.items() if t > k}
+        self._clear_empty(own)
+        self._done = k
+        return own
 
     def next_deadline(self, lockstep: bool) -> float:
         """Wall time [s] by which a pending tick stops waiting for its missing tiles (inf when
         none is pending)."""
+        if not self._own:
+            return math.inf
         limit = self.lockstep_wait if lockstep else self.wait
-        firsts = [t.first for t in self._ticks.values() if t.own is not None]
-        return min(firsts) + limit if firsts else math.inf
+        return min(first for _own, first in self._own.values()) + limit
 
     def _note_without_own(self) -> None:
-        newest = max(self._ticks, default=-1)
-        if newest <= self._done:
+        if self._newest <= self._done:
             return
-        self._without_own = newest - self._done
+        self._without_own = self._newest - self._done
         if self._without_own >= LOST_TICKS and self.size > 0:
             self._look_everywhere(True)
 
@@ -306,10 +316,12 @@ class TileView:
         if parse_tile(own.tile) is None:  # the full state: every body is in it
             self.held = {"": own}
             return
-        near = own.near
+        near, k = own.near, own.tick
         for w, bit in self._offsets(own):
             if not near >> bit & 1:
-                self.held.pop(w.name, None)
+                part = self.held.get(w.name)
+                if part is not None and part.tick <= k:  # empty at tick k: its bodies left
+                    del self.held[w.name]
         if self._all is None:
             watched = {w.name for w in self.subs.values()}
             for name in [n for n in self.held if n not in watched]:
@@ -342,6 +354,9 @@ class TileView:
     def covers(self, x: float, y: float, need: float) -> bool:
         """Whether every body within ``need`` [m] of ``(x, y)`` is in a subscribed tile; if not,
         ``reach`` grows to cover it from the next tick on."""
+        a = self._anchor
+        if a is not None and self.reach + RESTEP - math.hypot(x - a[0], y - a[1]) >= need:
+            return True  # the tiles within reach + RESTEP of the anchor are all subscribed
         if self.covered(x, y) >= need:
             return True
         self.set_reach(max(self.reach, need + self.hysteresis))

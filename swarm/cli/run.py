@@ -71,6 +71,13 @@ def register(subparsers: Any) -> None:
         help="host K agents per OS process (swarm agent-host) instead of one process per agent "
         "(1, the default)",
     )
+    p.add_argument(
+        "--wall-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="end the run S wall-clock seconds after its clock started (process runs)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
@@ -93,6 +100,7 @@ def main(args: argparse.Namespace) -> int:
             scenario, out=Path(args.out) if args.out else None, seed=args.seed,
             transport=args.transport, progress=not args.no_progress,
             compensation=not args.no_compensation, agents_per_process=args.agents_per_process,
+            wall_limit=args.wall_limit,
         )  # fmt: skip
     except RuntimeError as exc:
         import sys

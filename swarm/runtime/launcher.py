@@ -52,7 +52,8 @@ def free_port() -> int:
 class LaunchOptions:
     """How to launch: ``out`` run folder, ``seed``, optional overrides already applied to the
     scenario except ``controller`` (passed to the world), ``progress`` bar on stderr,
-    ``agents_per_process`` (1: one process per agent; K: agent hosts of K)."""
+    ``agents_per_process`` (1: one process per agent; K: agent hosts of K), ``wall_limit``
+    [s, wall]: end the run that long after its clock started (``None``: at its end)."""
 
     out: Path
     seed: int = 0
@@ -61,6 +62,7 @@ class LaunchOptions:
     world_start_timeout: float = 60.0
     compensation: bool = True
     agents_per_process: int = 1
+    wall_limit: float | None = None
 
 
 class Children:
@@ -234,6 +236,8 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
             transport.wait(0.1)
         queue = StartQueue(start)
         limit = scenario.world.time_limit
+        clock_started: float | None = None
+        asked_end = False
         with _Progress(options.progress, limit, scenario.name) as bar:
             while wproc.poll() is None:
                 for item in events.drain():
@@ -244,16 +248,25 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                     if not isinstance(ev, m.Event):
                         continue
                     if ev.kind == "started":
+                        clock_started = time.monotonic()
                         bar.note(f"start-up: {ev.detail} ({queue.starting} still starting)")
                     elif ev.kind == "spawned" and ev.agent in process_of:
                         queue.spawned(process_of[ev.agent])
                     elif ev.kind != "schedule" or ev.agent not in process_of:
                         continue
+                    elif ev.detail == "requested":  # its process is past its start-up
+                        queue.spawned(process_of[ev.agent])
                     elif ev.detail == "spawn":
                         queue.want(process_of[ev.agent])
                     elif ev.detail == "fail" and k == 1:
                         children.kill(ev.agent)  # a host drops its failing agent itself
                 queue.pump()
+                wall = options.wall_limit
+                due = clock_started is not None and wall is not None and not asked_end
+                if due and time.monotonic() - (clock_started or 0.0) >= (wall or 0.0):
+                    end = m.Control("end", f"wall limit of {wall:g} s")
+                    transport.publish(keys.control_key(world), m.encode(end))
+                    asked_end = True
                 latest = clock.drain()
                 if latest:
                     try:

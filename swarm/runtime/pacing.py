@@ -3,10 +3,10 @@
 An agent process spends its first few tenths of a second of CPU importing, connecting, planning;
 a hundred started at once on two cores starve each other (and the world) for many seconds.
 :class:`StartQueue` lets at most ``limit`` processes be *starting* at once: a process is
-starting from its launch until one of its agents has its body (the world's ``spawned`` event),
-or ``timeout`` [s] passed; the next one waits in order. Together with the world holding its
-clock until the agents due at the start are ready (lockstep always, realtime at the start), the
-pace costs start-up time, never simulated time.
+starting from its launch until the world has its first spawn request (a ``schedule`` event
+``requested``; or ``spawned``), or ``timeout`` [s] passed; the next one waits in order.
+Together with the world holding its clock until the agents due at the start are ready
+(lockstep always, realtime at the start), the pace costs start-up time, never simulated time.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class StartQueue:
             self._waiting.append(name)
 
     def spawned(self, name: str) -> None:
-        """Process ``name`` has an agent with a body: it is past its start-up."""
+        """Process ``name`` asked for a body (or has one): it is past its start-up."""
         self._starting.pop(name, None)
 
     def pump(self) -> None:

@@ -65,6 +65,7 @@ def run_scenario(
     write: bool = True,
     plot: bool = True,
     agents_per_process: int = 1,
+    wall_limit: float | None = None,
 ) -> RunResult:
     """Run ``scenario`` (overrides already applied) to its end.
 
@@ -80,6 +81,7 @@ def run_scenario(
             always draws it).
         agents_per_process: process runs: 1 = one OS process per agent; K > 1 = agent hosts
             of K agents each (:mod:`swarm.agent.host`).
+        wall_limit: process runs: end the run this many wall seconds after its clock started.
 
     Raises:
         InputError: an unknown transport, or a process run of a scenario without a file.
@@ -125,6 +127,7 @@ def run_scenario(
             progress=progress,
             compensation=compensation,
             agents_per_process=agents_per_process,
+            wall_limit=wall_limit,
         ),
     )
     return RunResult(folder, report)

@@ -2,7 +2,8 @@
 
 Processes (``WorldProcess``, ``AgentProcess``) talk only through a :class:`Transport`:
 
-* ``publish(key, payload)``: fire and forget.
+* ``publish(key, payload, droppable=False)``: fire and forget (``droppable``: may be dropped
+  under congestion instead of blocking the publisher).
 * ``subscribe(key_expr, capacity)``: a bounded ring buffer (oldest dropped first) that its owner
   drains with :meth:`Subscription.drain` once per control tick. No user code runs on the
   transport's threads.
@@ -190,8 +191,10 @@ class Transport(ABC):
     """What a process needs from the network. See the module docstring."""
 
     @abstractmethod
-    def publish(self, key: str, payload: bytes) -> None:
-        """Send ``payload`` to every subscriber matching ``key``."""
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
+        """Send ``payload`` to every subscriber matching ``key``. ``droppable``: a sample that a
+        newer one supersedes (a state): under congestion it may be dropped rather than make the
+        publisher wait; anything else is never dropped (commands, events)."""
 
     @abstractmethod
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:

@@ -271,8 +271,8 @@ class ImpairedTransport(Transport):
         """Samples released to the owner so far."""
         return self._gone[1] + sum(s.delivered for s in self._subs)
 
-    def publish(self, key: str, payload: bytes) -> None:
-        self.inner.publish(key, payload)
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
+        self.inner.publish(key, payload, droppable=droppable)
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         inner = self.inner.subscribe(key_expr, capacity=max(capacity, 64))

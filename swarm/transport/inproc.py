@@ -121,7 +121,7 @@ class InProcTransport(Transport):
         self.bus = bus
         self.closed = False
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
         if self.closed:
             return
         self.bus.published += 1

@@ -134,9 +134,9 @@ class TransportView(Transport):
         self._lives: list[LivelinessSubscription] = []
         self._tokens: list[Token] = []
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
         if not self.closed:
-            self.shared.inner.publish(key, payload)
+            self.shared.inner.publish(key, payload, droppable=droppable)
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         sub = Subscription(capacity)

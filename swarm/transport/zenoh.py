@@ -13,7 +13,9 @@ Design (measured facts in the project's Zenoh notes):
   pending replies when the query finishes).
 * Multicast scouting off, gossip off, explicit endpoints; ``transport/link/tx/lease`` 2000 ms so
   that a frozen or cut-off peer's liveliness token disappears in about 2 s.
-* Publishers use congestion control BLOCK: lockstep runs must not lose a command silently.
+* Publishers use congestion control BLOCK: lockstep runs must not lose a command silently;
+  only ``droppable`` samples (states, which the next tick supersedes) use DROP, so that one
+  congested link never stalls the world.
 
 Topologies (``docs/deploy.md``):
 
@@ -237,7 +239,7 @@ class ZenohTransport(Transport):
         self._session = zenoh.open(config)
         self._ring = ring
         self._doorbell = threading.Event()
-        self._publishers: dict[str, Any] = {}
+        self._publishers: dict[tuple[str, bool], Any] = {}
         self._threads: list[threading.Thread] = []
         self._tokens: list[_ZenohToken] = []
         self._declared: list[Any] = []  # queryables and liveliness subscribers
@@ -267,10 +269,10 @@ class ZenohTransport(Transport):
         self._threads.append(th)
 
     # -- Transport
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
         if self._closed:
             return
-        self._publisher(key).put(payload)
+        self._publisher(key, droppable).put(payload)
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         sub = Subscription(capacity)
@@ -286,13 +288,12 @@ class ZenohTransport(Transport):
         sub.on_close = undeclare
         return sub
 
-    def _publisher(self, key: str) -> Any:
-        pub = self._publishers.get(key)
+    def _publisher(self, key: str, droppable: bool = False) -> Any:
+        pub = self._publishers.get((key, droppable))
         if pub is None:
-            pub = self._session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            self._publishers[key] = pub
+            cc = zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
+            pub = self._session.declare_publisher(key, congestion_control=cc)
+            self._publishers[(key, droppable)] = pub
         return pub
 
     def has_subscribers(self, key: str) -> bool:

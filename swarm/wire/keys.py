@@ -11,7 +11,9 @@
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
 ``swarm/<w>/map``                         queryable: anything -> ``MapData``
 ``swarm/<w>/plan/<id>``                   agent -> world: ``Plan`` (for report and plot)
-``swarm/<w>/events``                      world -> all: ``Event``
+``swarm/<w>/events``                      world -> all: ``Event`` (every one, for observers)
+``swarm/<w>/events/<id>``                 world -> agent ``<id>``: the events about it
+``swarm/<w>/run``                         world -> agents: the run's own events (started, ended)
 ``swarm/<w>/control``                     anyone -> world: ``Control`` (end the run)
 ``swarm/<w>/stats``                       queryable: anything -> ``Stats`` (drop counters)
 ``@swarm/<w>/alive/<id>``                 liveliness token of agent ``<id>``
@@ -29,6 +31,7 @@ import re
 __all__ = [
     "DEFAULT_WORLD",
     "NAME_PATTERN",
+    "agent_events_key",
     "alive_key",
     "alive_prefix",
     "check_name",
@@ -40,6 +43,7 @@ __all__ = [
     "map_key",
     "plan_key",
     "plan_wildcard",
+    "run_events_key",
     "spawn_key",
     "state_key",
     "state_tile_key",
@@ -124,8 +128,19 @@ def plan_wildcard(world: str) -> str:
 
 
 def events_key(world: str) -> str:
-    """World events."""
+    """Every world event (observers, the launcher, agent hosts)."""
     return f"swarm/{world}/events"
+
+
+def agent_events_key(world: str, agent_id: str) -> str:
+    """The events about agent ``agent_id`` (also on :func:`events_key`): what that agent
+    listens to, so that an event is not sent to every agent of a large swarm."""
+    return f"swarm/{world}/events/{agent_id}"
+
+
+def run_events_key(world: str) -> str:
+    """The events of the run itself, ``started`` and ``ended`` (also on :func:`events_key`)."""
+    return f"swarm/{world}/run"
 
 
 def control_key(world: str) -> str:

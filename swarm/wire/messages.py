@@ -238,7 +238,8 @@ class Event:
     """Something the world saw at ``time`` [s, simulated] / ``tick``: ``kind`` (spawned,
     refused, arrived, collision, lost, failed, no_path, schedule, started, ended), about
     ``agent`` (``""`` for none), with a free ``detail`` text. ``schedule`` events say ``detail``
-    = ``"spawn"`` or ``"fail"``: the launcher must start or kill ``agent`` now. ``started``: the
+    = ``"spawn"`` or ``"fail"``: the launcher must start or kill ``agent`` now (``"requested"``:
+    the world has its spawn request, its process is up). ``started``: the
     clock runs (``detail``: how many agents were ready after how many seconds)."""
 
     TAG: ClassVar[str] = "event"
@@ -343,6 +344,9 @@ def decode(data: bytes) -> Message:
 
 
 def _dec_state(d: dict[str, Any], tag: str) -> State:
+    """A state, decoded the fast way (it is the one message every agent reads many times a
+    tick): the three float fields are checked for NaN/inf together, and the arrays go into the
+    message as the read-only views they already are."""
     ids = f.need(d, "ids", list, tag)
     if not all(isinstance(i, str) and _NAME.match(i) for i in ids):
         raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
@@ -353,21 +357,35 @@ def _dec_state(d: dict[str, Any], tag: str) -> State:
     tick = f.integer(d, "tick", tag)
     if tick < 0:
         raise MessageError("field", f"{tag}: negative tick")
-    return State(
-        tick=tick,
-        time=f.number(d, "time", tag),
-        ids=tuple(ids),
-        positions=f.float_array(d, "positions", tag, n, 2),
-        velocities=f.float_array(d, "velocities", tag, n, 2),
-        radii=f.float_array(d, "radii", tag, n, 1),
-        flags=np.frombuffer(flags, dtype=np.uint8).copy(),
-        tile=f.text(d, "tile", tag, ""),
-        stamp=f.number(d, "stamp", tag) if "stamp" in d else 0.0,
-        tiles=f.count(d, "tiles", tag),
-        near=f.count(d, "near", tag),
-        order=_order(d, tag, n),
-        vmax=f.number(d, "vmax", tag) if "vmax" in d else 0.0,
-    )
+    raw = []
+    for key, per in (("positions", 2), ("velocities", 2), ("radii", 1)):
+        b = f.need(d, key, bytes, tag)
+        if len(b) != 8 * per * n:
+            raise MessageError(
+                "field", f"{tag}: field {key!r} has {len(b)} bytes, want {8 * per * n}"
+            )
+        raw.append(b)
+    floats = np.frombuffer(b"".join(raw), dtype="<f8")
+    if not np.isfinite(floats).all():
+        bad = [k for k, b in zip(("positions", "velocities", "radii"), raw, strict=True)
+               if not np.isfinite(np.frombuffer(b, dtype="<f8")).all()]  # fmt: skip
+        raise MessageError("nonfinite", f"{tag}: field {bad[0]!r} has NaN or inf")
+    order = _order(d, tag, n)
+    msg = object.__new__(State)
+    fields_ = {
+        "tick": tick, "time": f.number(d, "time", tag), "ids": tuple(ids),
+        "positions": floats[: 2 * n].reshape(n, 2),
+        "velocities": floats[2 * n : 4 * n].reshape(n, 2),
+        "radii": floats[4 * n :], "flags": np.frombuffer(flags, dtype=np.uint8),
+        "tile": f.text(d, "tile", tag, ""),
+        "stamp": f.number(d, "stamp", tag) if "stamp" in d else 0.0,
+        "tiles": f.count(d, "tiles", tag), "near": f.count(d, "near", tag),
+        "order": order if len(order) == n else np.arange(n, dtype=np.uint32),
+        "vmax": f.number(d, "vmax", tag) if "vmax" in d else 0.0,
+    }  # fmt: skip
+    for key, value in fields_.items():  # every array is read-only, contiguous, of its shape
+        object.__setattr__(msg, key, value)
+    return msg
 
 
 def _order(d: dict[str, Any], tag: str, n: int) -> NDArray[np.uint32]:
@@ -376,7 +394,8 @@ def _order(d: dict[str, Any], tag: str, n: int) -> NDArray[np.uint32]:
     raw = f.need(d, "order", bytes, tag)
     if len(raw) != 4 * n:
         raise MessageError("field", f"{tag}: field 'order' has {len(raw)} bytes, want {4 * n}")
-    return np.frombuffer(raw, dtype="<u4").astype(np.uint32)
+    out: NDArray[np.uint32] = np.frombuffer(raw, dtype="<u4")  # read-only, no copy
+    return out
 
 
 def _dec_cmd(d: dict[str, Any], tag: str) -> Command:

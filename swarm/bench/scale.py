@@ -1,0 +1,281 @@
+"""``swarm bench scale``: the runtime at 100, 300 and 1000 agents, as a user runs it.
+
+For each N in ``--agents`` a scenario is written (``N.toml`` and its map in a temporary
+folder): N agents on a square grid 2.5 m apart (eight neighbours within the 4 m neighbour
+radius: the same density at every N, on a map that grows with N), all driving the same way at
+0.3 m/s so that the crowd keeps its density and nobody arrives during the measurement. It runs
+through ``swarm run`` in realtime at ``--rate`` Hz (``python -m swarm run ... --wall-limit``):
+the world process plus, up to ``--single-max`` agents, one ``swarm agent`` process per agent,
+beyond that ``swarm agent-host`` processes of ``--host-size`` agents each. ``--warmup``
+seconds after the clock started, the benchmark samples ``/proc`` for ``--seconds`` seconds.
+
+Per run (``runs`` in the JSON):
+
+* ``ticks_answered_fraction``: commands answering the tick then current, over the ticks each
+  agent was running (the world's count, whole run from the clock's start);
+* ``latency_p50_ms`` / ``latency_p99_ms``: the world's, from broadcasting tick k to receiving a
+  command for tick k (whole run);
+* ``bytes_in_per_agent_tick`` / ``msgs_in_per_agent_tick``: state received by each agent
+  (what its own subscriptions got: its tiles; in a host, what it would have received alone)
+  over the ticks it was running, from its ``swarm-agent-stats`` line;
+* ``agent_cpu_pct_median`` [% of one core] and ``agent_pss_mib_median`` [MiB] per agent over the
+  window (a host's CPU and PSS divided among its agents); ``world_cpu_pct``;
+* ``startup_s``: from the world's start to its clock's start (every agent spawned and
+  answered), the launcher's pacing included.
+
+Prints a table and writes JSON (``--json``). Linux only (``/proc``). One run per N: read the
+figures as a trend on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm.core.errors import EXIT_OK, InputError
+
+__all__ = ["main", "register", "run_one", "write_scenario"]
+
+SPACING = 2.5  # [m] between neighbours of the grid
+SPEED = 0.3  # [m/s]
+TRAVEL = 40.0  # [m] each goal lies this far ahead
+MARGIN = 4.0  # [m] free border around the crowd
+RESOLUTION = 0.5  # [m/cell] of the generated map
+_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench scale``."""
+    p = subparsers.add_parser(
+        "scale",
+        help="the runtime at 100, 300, 1000 agents: ticks answered, latency, bytes, CPU, PSS",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--agents", default="100,300,1000", help="agent counts, comma-separated")
+    p.add_argument("--rate", type=float, default=20.0, help="state broadcasts per second [Hz]")
+    p.add_argument("--seconds", type=float, default=20.0, help="measurement window [s, wall]")
+    p.add_argument("--warmup", type=float, default=5.0, help="after the clock started [s]")
+    p.add_argument(
+        "--single-max", type=int, default=100, help="up to N agents: one process per agent (100)"
+    )
+    p.add_argument("--host-size", type=int, default=100, help="agents per host beyond that (100)")
+    p.add_argument("--json", default="runs/bench-scale.json", help="write the results here")
+    p.set_defaults(func=main)
+
+
+def write_scenario(folder: Path, n: int, rate: float) -> Path:
+    """The scenario of ``n`` agents (module docstring) and its map, in ``folder``."""
+    from PIL import Image
+
+    side = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / side)
+    width = 2 * MARGIN + (side - 1) * SPACING + TRAVEL
+    height = 2 * MARGIN + (rows - 1) * SPACING
+    w, h = math.ceil(width / RESOLUTION), math.ceil(height / RESOLUTION)
+    img = np.full((h, w), 255, dtype=np.uint8)
+    img[0, :] = img[-1, :] = 0
+    img[:, 0] = img[:, -1] = 0
+    Image.fromarray(img).save(folder / f"hall{n}.png")
+    lines = [
+        f'name = "scale-{n}"',
+        f'[map]\nfile = "hall{n}.png"\nresolution = {RESOLUTION}',
+        f'[world]\ndt = 0.01\nrate = {rate:g}\ntime_limit = 3600\nmode = "realtime"',
+    ]
+    for k in range(n):
+        row, col = divmod(k, side)
+        x, y = MARGIN + col * SPACING, MARGIN + row * SPACING
+        lines.append(f'[[agents]]\nid = "s{k + 1}"\nstart = [{x:.3f}, {y:.3f}]\n'
+                     f'goal = [{x + TRAVEL - 1.0:.3f}, {y:.3f}]\nmax_speed = {SPEED}')  # fmt: skip
+    path = folder / f"scale{n}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _children(pid: int) -> list[tuple[int, str]]:
+    """``(pid, command line)`` of the child processes of ``pid``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            if int(stat.rsplit(")", 1)[1].split()[1]) != pid:
+                continue
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, ValueError, IndexError):
+            continue
+        out.append((int(d.name), cmd))
+    return out
+
+
+def _cpu(pid: int) -> float | None:
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(f[11]) + int(f[12])) / _TICK
+
+
+def _pss_mib(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _hosted(cmd: str) -> int:
+    """How many agents the process of command line ``cmd`` drives."""
+    if " agent-host " not in cmd:
+        return 1
+    ids = cmd.split(" --agents ", 1)[1].split()[0]
+    return len(ids.split(","))
+
+
+def run_one(
+    n: int, *, rate: float, seconds: float, warmup: float, single_max: int, host_size: int
+) -> dict[str, Any]:
+    """One run with ``n`` agents; the result row."""
+    k = 1 if n <= single_max else host_size
+    with tempfile.TemporaryDirectory(prefix="swarm-scale-") as tmp:
+        folder = Path(tmp)
+        scenario = write_scenario(folder, n, rate)
+        out = folder / "run"
+        argv = [sys.executable, "-m", "swarm", "run", str(scenario), "--out", str(out),
+                "--agents-per-process", str(k), "--wall-limit", str(warmup + seconds),
+                "--no-progress"]  # fmt: skip
+        launcher = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    text=True)  # fmt: skip
+        try:
+            assert launcher.stderr is not None
+            started = None
+            for line in launcher.stderr:
+                if "start-up:" in line:
+                    started = time.monotonic()
+                    break
+            if started is None:
+                raise RuntimeError(f"the run of {n} agents did not start (exit "
+                                   f"{launcher.wait()})")  # fmt: skip
+            time.sleep(max(0.0, started + warmup - time.monotonic()))
+            procs = _children(launcher.pid)
+            cpu0 = {pid: _cpu(pid) for pid, _ in procs}
+            t0 = time.monotonic()
+            time.sleep(seconds * 0.9)
+            wall = time.monotonic() - t0
+            cpu1 = {pid: _cpu(pid) for pid, _ in procs}
+            pss = {pid: _pss_mib(pid) for pid, _ in procs}
+            rest = launcher.stderr.read()
+            code = launcher.wait(timeout=600)
+        finally:
+            if launcher.poll() is None:
+                launcher.terminate()
+                launcher.wait(timeout=60)
+        if code != 0:
+            raise RuntimeError(f"swarm run exited {code}: {rest[-2000:]}")
+        report = json.loads((out / "report.json").read_text())
+        stats = []
+        for log in (out / "logs").glob("*.log"):
+            for line in log.read_text(errors="replace").splitlines():
+                if line.startswith("swarm-agent-stats "):
+                    stats.append(json.loads(line.split(" ", 1)[1]))
+    agent_cpu: list[float] = []
+    agent_pss: list[float] = []
+    world_cpu = None
+    for pid, cmd in procs:
+        c0, c1, p = cpu0.get(pid), cpu1.get(pid), pss.get(pid)
+        if c0 is None or c1 is None:
+            continue
+        pct = 100.0 * (c1 - c0) / wall
+        if " world " in cmd:
+            world_cpu = pct
+            continue
+        per = _hosted(cmd)
+        agent_cpu += [pct / per] * per
+        if p is not None:
+            agent_pss += [p / per] * per
+    extra = report.get("extra", {})
+    answered = extra.get("ticks_answered", {})
+    lat = extra.get("latency_ms", {})
+    expected = answered.get("expected") or 0
+    msgs = sum(s["msgs"] for s in stats)
+    nbytes = sum(s["bytes"] for s in stats)
+    return {
+        "agents": n,
+        "processes": math.ceil(n / k),
+        "agents_per_process": k,
+        "rate_hz": rate,
+        "ticks_answered_fraction": answered.get("fraction"),
+        "latency_p50_ms": lat.get("median"),
+        "latency_p99_ms": lat.get("p99"),
+        "bytes_in_per_agent_tick": nbytes / expected if expected else None,
+        "msgs_in_per_agent_tick": msgs / expected if expected else None,
+        "agent_cpu_pct_median": float(np.median(agent_cpu)) if agent_cpu else None,
+        "agent_pss_mib_median": float(np.median(agent_pss)) if agent_pss else None,
+        "agent_pss_mib_total": float(np.sum(agent_pss)) if agent_pss else None,
+        "world_cpu_pct": world_cpu,
+        "startup_s": extra.get("startup_s"),
+        "arrived_or_driving": sum(a["status"] in ("arrived", "timeout") for a in report["agents"]),
+        "lost": report.get("statuses", {}).get("lost", 0),
+        "coverage_short_ticks": sum(s["coverage_short"] for s in stats),
+        "world_late_ticks": extra.get("world_late_ticks"),
+        "world_ticks": extra.get("world_ticks"),
+        "window_s": round(wall, 1),
+        "cores": os.cpu_count(),
+    }
+
+
+def main(args: argparse.Namespace) -> int:
+    """``swarm bench scale``: each agent count, the table, the JSON."""
+    from rich.console import Console
+    from rich.table import Table
+
+    try:
+        counts = [int(v) for v in args.agents.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"not a list of integers: {args.agents!r}", field="--agents") from None
+    if not counts or min(counts) < 1:
+        raise InputError("need agent counts >= 1", field="--agents")
+    if not (args.rate > 0 and args.seconds > 0 and args.warmup >= 0):
+        raise InputError("need --rate, --seconds > 0 and --warmup >= 0", field="--rate/--seconds")
+    if args.host_size < 1 or args.single_max < 0:
+        raise InputError("need --host-size >= 1, --single-max >= 0", field="--host-size")
+    runs = []
+    for n in counts:
+        print(f"bench scale: {n} agents ...", file=sys.stderr, flush=True)
+        runs.append(run_one(n, rate=args.rate, seconds=args.seconds, warmup=args.warmup,
+                            single_max=args.single_max, host_size=args.host_size))  # fmt: skip
+    table = Table(title=f"scale: realtime at {args.rate:g} Hz, {os.cpu_count()} cores")
+    cols = ("agents", "processes", "answered", "lat. p50 [ms]", "p99 [ms]", "bytes/agent/tick",
+            "msgs/agent/tick", "agent CPU [%]", "agent PSS [MiB]", "world CPU [%]",
+            "start-up [s]", "lost")  # fmt: skip
+    for col in cols:
+        table.add_column(col, justify="right")
+
+    def f(v: Any, nd: int = 1) -> str:
+        return "-" if v is None else f"{v:.{nd}f}"
+
+    for r in runs:
+        table.add_row(str(r["agents"]), str(r["processes"]), f(r["ticks_answered_fraction"], 3),
+                      f(r["latency_p50_ms"]), f(r["latency_p99_ms"]),
+                      f(r["bytes_in_per_agent_tick"], 0), f(r["msgs_in_per_agent_tick"]),
+                      f(r["agent_cpu_pct_median"], 2), f(r["agent_pss_mib_median"]),
+                      f(r["world_cpu_pct"]), f(r["startup_s"]), str(r["lost"]))  # fmt: skip
+    Console(width=None if sys.stdout.isatty() else 170).print(table)
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"benchmark": "scale", "runs": runs}, indent=2) + "\n")
+    print(f"wrote {path}")
+    return EXIT_OK
