@@ -200,6 +200,7 @@ class WorldProcess:
         self._announced: dict[str, float] = {}
         self._last_beat = -math.inf
         self._spawned_wall: float | None = None  # a spawn answered: repeat the tick soon
+        self._held = False  # the last poll held the boundary (for the schedule)
         self._states = StateBroadcast(transport, w, config.grid.origin, config.tile_edge())
         self._rows: list[NDArray[np.float64]] = []
         self._index: dict[str, int] = {}
@@ -249,7 +250,9 @@ class WorldProcess:
                     return False
                 if self._holding(now):
                     self._beat(now)
+                    self._held = True
                     return True
+                self._held = False
                 self._apply_spawns()
                 self._broadcast(now)
                 self._phase = "collect"
@@ -263,7 +266,7 @@ class WorldProcess:
 
     def next_wakeup(self) -> float:
         """Wall seconds the driver may sleep before the next :meth:`poll` is due."""
-        if self._paced():
+        if self._paced() and not self._held:  # holding: it waits for a request (it wakes on one)
             period = 1.0 / (self.config.rate * self.config.realtime_factor)
             return max(0.0, min(0.05, self._tick_wall + period - self.clock()))
         return 0.05

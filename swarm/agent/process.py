@@ -233,7 +233,7 @@ class AgentProcess:
         phase = self._phase
         if phase == "spawn":
             if self._query is not None:
-                return 0.02
+                return 0.05  # a reply does not ring the doorbell: look again soon
             return max(0.0, min(2.0, self._retry_at - self.clock()))
         if phase in ("map", "ack"):
             return 0.02

@@ -67,6 +67,24 @@ class PeerArrays:
     times: NDArray[np.float64]
 
 
+_SHARED_DECODES: dict[int, tuple[bytes, m.Message]] = {}
+"""Messages decoded in this process, by the identity of their bytes: in an agent host the same
+received sample goes to every hosted agent that watches its tile (:mod:`swarm.transport.shared`),
+and a decoded :class:`~swarm.wire.messages.State` is immutable, so it is decoded once."""
+_SHARED_MAX = 256  # one host loop brings at most a tick or two of its tiles
+
+
+def _decode(payload: bytes) -> m.Message:
+    hit = _SHARED_DECODES.get(id(payload))
+    if hit is not None and hit[0] is payload:
+        return hit[1]
+    msg = m.decode(payload)
+    if len(_SHARED_DECODES) >= _SHARED_MAX:
+        _SHARED_DECODES.clear()
+    _SHARED_DECODES[id(payload)] = (payload, msg)  # the bytes stay alive: their id stays theirs
+    return msg
+
+
 _NEWEST = 2
 """Messages decoded per tile subscription and receive (the newest ones): after a stall the
 older ticks of a tile are superseded, decoding them would only make a starved agent slower."""
@@ -216,7 +234,7 @@ class TileView:
                 items = items[-_NEWEST:]
             for item in items:
                 try:
-                    msg = m.decode(item.payload)
+                    msg = _decode(item.payload)
                 except m.MessageError as exc:
                     drops.drop(exc, item.key)
                     continue
