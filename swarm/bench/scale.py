@@ -23,6 +23,10 @@ Per run (``runs`` in the JSON):
 * ``startup_s``: from the world's start to its clock's start (every agent spawned and
   answered), the launcher's pacing included.
 
+First, unless ``--no-agent-cost``, the cost of one agent process alone (``agent`` in the JSON,
+:mod:`swarm.bench.agent_cost`): CPU and wall time from ``swarm agent`` to its first command,
+its PSS then, and its CPU per tick with 10 neighbours.
+
 Prints a table and writes JSON (``--json``). Linux only (``/proc``). One run per N: read the
 figures as a trend on a shared machine.
 """
@@ -70,6 +74,11 @@ def register(subparsers: Any) -> None:
         "--single-max", type=int, default=100, help="up to N agents: one process per agent (100)"
     )
     p.add_argument("--host-size", type=int, default=100, help="agents per host beyond that (100)")
+    p.add_argument(
+        "--no-agent-cost",
+        action="store_true",
+        help="skip the one-agent figures (CPU to the first command, PSS, CPU per tick)",
+    )
     p.add_argument("--json", default="runs/bench-scale.json", help="write the results here")
     p.set_defaults(func=main)
 
@@ -223,6 +232,7 @@ def run_one(
         "bytes_in_per_agent_tick": nbytes / expected if expected else None,
         "msgs_in_per_agent_tick": msgs / expected if expected else None,
         "agent_cpu_pct_median": float(np.median(agent_cpu)) if agent_cpu else None,
+        "agent_cpu_ms_per_tick": float(np.median(agent_cpu)) * 10.0 / rate if agent_cpu else None,
         "agent_pss_mib_median": float(np.median(agent_pss)) if agent_pss else None,
         "agent_pss_mib_total": float(np.sum(agent_pss)) if agent_pss else None,
         "world_cpu_pct": world_cpu,
@@ -252,6 +262,19 @@ def main(args: argparse.Namespace) -> int:
         raise InputError("need --rate, --seconds > 0 and --warmup >= 0", field="--rate/--seconds")
     if args.host_size < 1 or args.single_max < 0:
         raise InputError("need --host-size >= 1, --single-max >= 0", field="--host-size")
+    agent: dict[str, Any] = {}
+    if not args.no_agent_cost:
+        from swarm.bench.agent_cost import startup_cost, tick_cost
+
+        print("bench scale: one agent alone ...", file=sys.stderr, flush=True)
+        agent = {"startup": startup_cost(), "tick": tick_cost(rate=args.rate)}
+        st, tk = agent["startup"], agent["tick"]
+        print(f"one agent: {st['startup_cpu_s_median']:.2f} s CPU "
+              f"({st['startup_wall_s_median']:.2f} s wall) to its first command, "
+              f"PSS {st['pss_mib_median']:.0f} MiB, private "
+              f"{st['private_mib_median']:.0f} MiB; {tk['tick_cpu_ms_median_hot']:.3f} ms CPU per "
+              f"tick with {tk['neighbours']} neighbours ({tk['tick_cpu_ms_median_cold']:.3f} ms "
+              f"with a tick period between ticks); kernels: {st['backend']}")  # fmt: skip
     runs = []
     for n in counts:
         print(f"bench scale: {n} agents ...", file=sys.stderr, flush=True)
@@ -276,6 +299,7 @@ def main(args: argparse.Namespace) -> int:
     Console(width=None if sys.stdout.isatty() else 170).print(table)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"benchmark": "scale", "runs": runs}, indent=2) + "\n")
+    path.write_text(json.dumps({"benchmark": "scale", "agent": agent, "runs": runs}, indent=2)
+                    + "\n")  # fmt: skip
     print(f"wrote {path}")
     return EXIT_OK

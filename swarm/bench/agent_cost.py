@@ -1,0 +1,198 @@
+"""What one agent process costs: CPU to its first command, memory, CPU per tick (for
+``swarm bench scale``, the "lean agent" figures of ``docs/runtime.md``).
+
+* :func:`startup_cost`: a ``swarm world --map`` on the open 24 m map and one ``swarm agent`` at a
+  time (warm caches: the native kernels built, the files in the page cache after a first agent
+  that is not counted); at the moment its first command arrives, the agent's CPU time
+  (user + system, ``/proc/<pid>/stat``) and its PSS, private and RSS (``smaps_rollup``). The
+  measuring session listens on an endpoint of its own, which the agent also connects to, so
+  that it hears the agent's commands (peers do not relay).
+* :func:`tick_cost`: one :class:`~swarm.agent.process.AgentProcess` over the in-memory bus, fed
+  the world's tile messages of a crowd with ``neighbours`` peers within its radius, realtime;
+  the CPU time of each :meth:`~swarm.agent.process.AgentProcess.poll` that drives a tick
+  (receive and assemble the tiles, predict, the controller, the command), back to back ("hot")
+  and with a tick period of sleep between ticks, as in a real process ("cold": every tick then
+  starts on cold caches).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["startup_cost", "tick_cost"]
+
+ROOT = Path(__file__).resolve().parents[2]
+_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _cpu_s(pid: int) -> float:
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / _TICK
+
+
+def _memory(pid: int) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines()[1:]:
+        key, _sep, value = line.partition(":")
+        out[key.strip()] = int(value.split()[0]) / 1024.0
+    return out
+
+
+def startup_cost(agents: int = 4, timeout: float = 60.0) -> dict[str, Any]:
+    """Median CPU [s] to the first command, PSS, private and RSS [MiB] then, over ``agents``
+    agent processes started one after the other (plus one uncounted first one)."""
+    from swarm.transport.zenoh import ZenohOptions, open_transport
+    from swarm.wire import keys
+    from swarm.wire import messages as m
+
+    ep, ep2 = f"tcp/127.0.0.1:{_port()}", f"tcp/127.0.0.1:{_port()}"
+    name = f"cost-{os.getpid()}"
+    py = [sys.executable, "-m", "swarm"]
+    world = subprocess.Popen(
+        [*py, "world", "--map", str(ROOT / "maps" / "open.png"), "--resolution", "0.1",
+         "--name", name, "--listen", ep, "--clock", "realtime", "--controller", "dipole-flow"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    transport = open_transport(ZenohOptions(connect=(ep,), listen=(ep2,)), "agent")
+    procs: list[subprocess.Popen[bytes]] = [world]
+    rows = []
+    try:
+        cmds = transport.subscribe(keys.cmd_wildcard(name), capacity=10_000)
+        alive = transport.subscribe_liveliness(keys.world_alive_key(name))
+        deadline = time.monotonic() + timeout
+        while not any(c.alive for c in alive.drain()):
+            if time.monotonic() > deadline or world.poll() is not None:
+                raise RuntimeError("the world process did not come up")
+            transport.wait(0.1)
+        for k in range(agents + 1):
+            agent_id = f"c{k}"
+            y = 2.0 + 2.0 * k
+            t0 = time.monotonic()
+            proc = subprocess.Popen(
+                [*py, "agent", "--id", agent_id, "--start", f"3,{y}", "--goal", f"20,{y}",
+                 "--name", name, "--connect", ep, "--connect", ep2],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            )  # fmt: skip
+            procs.append(proc)
+            got = False
+            while not got:
+                got = any(m.decode(c.payload).id == agent_id for c in cmds.drain())  # type: ignore[union-attr]
+                if not got:
+                    if time.monotonic() - t0 > timeout:
+                        raise RuntimeError(f"agent {agent_id} sent no command in {timeout:g} s")
+                    transport.wait(0.005)
+            wall = time.monotonic() - t0
+            cpu = _cpu_s(proc.pid)
+            mem = _memory(proc.pid)
+            if k > 0:  # the first one warms the page cache
+                private = mem.get("Private_Clean", 0.0) + mem.get("Private_Dirty", 0.0)
+                rows.append((cpu, wall, mem.get("Pss", 0.0), private, mem.get("Rss", 0.0)))
+    finally:
+        transport.close()
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    a = np.array(rows)
+    med = np.median(a, axis=0)
+    return {
+        "agents_measured": len(rows),
+        "startup_cpu_s_median": float(med[0]),
+        "startup_wall_s_median": float(med[1]),
+        "pss_mib_median": float(med[2]),
+        "private_mib_median": float(med[3]),
+        "rss_mib_median": float(med[4]),
+        "backend": _backend(),
+    }
+
+
+def _backend() -> str:
+    from swarm.core.native import backend
+
+    return backend()
+
+
+def tick_cost(neighbours: int = 10, ticks: int = 300, rate: float = 20.0) -> dict[str, Any]:
+    """Median CPU [ms] per driven tick of one agent with ``neighbours`` peers in reach (module
+    docstring), hot and cold."""
+    from swarm.agent.process import AgentConfig, AgentProcess
+    from swarm.core.grid import OccupancyGrid
+    from swarm.transport.inproc import InProcBus
+    from swarm.wire import keys
+    from swarm.wire import messages as m
+    from swarm.wire.tiles import encode_tiles
+
+    bus = InProcBus()
+    world = bus.endpoint()
+    spawn = world.serve(keys.spawn_key("w"))
+    maps = world.serve(keys.map_key("w"))
+    cmds = world.subscribe(keys.cmd_wildcard("w"), capacity=16)
+    grid = OccupancyGrid(np.zeros((400, 400), dtype=bool), resolution=0.1, source="open 40 m")
+    agent = AgentProcess(AgentConfig("a0", (20.0, 20.0), (38.0, 38.0), world="w"), bus.endpoint())
+    rng = np.random.default_rng(0)
+    ang = rng.uniform(0, 2 * np.pi, neighbours)
+    dist = rng.uniform(1.0, 3.8, neighbours)
+    near = np.c_[20 + dist * np.cos(ang), 20 + dist * np.sin(ang)]
+    far = rng.uniform(0.5, 39.5, (40, 2))
+    far = far[np.hypot(far[:, 0] - 20, far[:, 1] - 20) > 7.0]  # beyond the radius and margin
+    pos = np.vstack([[20.0, 20.0], near, far])
+    n = len(pos)
+    ids = tuple(f"a{i}" for i in range(n))
+    vel = rng.uniform(-0.3, 0.3, (n, 2))
+    flags = np.full(n, m.FLAG_ACTIVE, dtype=np.uint8)
+    reply = m.SpawnReply("a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0)
+    for _ in range(100):
+        agent.poll()
+        for q in spawn.drain():
+            q.reply(m.encode(reply))
+        for q in maps.drain():
+            q.reply(m.encode(m.MapData.from_grid(grid)))
+        if agent._phase == "run":
+            break
+
+    def drive(k: int) -> float:
+        st = m.State(k, k / rate, ids, pos, vel, np.full(n, 0.3), flags, stamp=time.time())
+        for (tx, ty), data in encode_tiles(st, (0.0, 0.0), 8.0):
+            world.publish(keys.state_tile_key("w", tx, ty), data)
+        c0 = time.process_time()
+        agent.poll()
+        spent = time.process_time() - c0
+        cmds.drain()
+        return spent
+
+    hot = [drive(k) for k in range(1, ticks + 1)]
+    cold = []
+    for k in range(ticks + 1, ticks + 1 + ticks // 3):
+        time.sleep(1.0 / rate)
+        cold.append(drive(k))
+    msgs, _bytes = agent.traffic()
+    answered = agent.ticks_answered
+    agent.close()
+    return {
+        "neighbours": neighbours,
+        "tick_cpu_ms_median_hot": float(np.median(hot[20:]) * 1e3),
+        "tick_cpu_ms_median_cold": float(np.median(cold) * 1e3),
+        "ticks_answered": answered,
+        "msgs_per_tick": msgs / max(answered, 1),
+        "backend": _backend(),
+    }
