@@ -144,7 +144,7 @@ def test_assembly_waits_for_the_tiles_the_mask_announces_and_no_others() -> None
     view.receive(drops, 0.0)
     own = view.ready(0.0, lockstep=True)
     assert own is not None and own.tick == 1
-    assert view.peers(0.05, 3.0).ids == ["b1"]
+    assert view.peers(0.05, 3.0, 7.5, 4.0).ids == ["b1"]
     # Tick 2: b1 gone far away; the mask says 1/0 is empty now: no wait, and b1 is dropped.
     alone = m.State(0, 0.0, ("b0", "b1"), [[7.5, 4.0], [60.5, 4.0]], [[0, 0], [0, 0]],
                     [0.3, 0.3], [1, 1])  # fmt: skip
@@ -152,7 +152,24 @@ def test_assembly_waits_for_the_tiles_the_mask_announces_and_no_others() -> None
     view.receive(drops, 0.1)
     own = view.ready(0.1, lockstep=True)
     assert own is not None and own.tick == 2
-    assert view.peers(0.1, 3.0).ids == []
+    assert view.peers(0.1, 3.0, 7.5, 4.0).ids == []
+
+
+def test_peers_are_those_within_reach_of_the_agent_each_once_in_body_order() -> None:
+    bus = InProcBus()
+    world, me = bus.endpoint(), bus.endpoint()
+    drops = m.DropCounter("t")
+    view = TileView(me, "w", "b1", size=8.0, origin=(0.0, 0.0), reach=6.0)
+    view.follow(4.0, 4.0, -2)
+    # b0 5.9 m away (in), b2 6.1 m away in the same subscribed tile (out), b3 on the border.
+    st = m.State(0, 0.0, ("b0", "b1", "b2", "b3"),
+                 [[4.0, 9.9], [4.0, 4.0], [10.1, 4.0], [8.0, 4.0]],
+                 [[0, 0]] * 4, [0.3] * 4, [1] * 4)  # fmt: skip
+    for (tx, ty), data in t.encode_tiles(st, (0.0, 0.0), 8.0):
+        world.publish(keys.state_tile_key("w", tx, ty), data)
+    view.receive(drops, 0.0)
+    assert view.ready(0.0, lockstep=True) is not None
+    assert view.peers(0.0, 3.0, 4.0, 4.0).ids == ["b0", "b3"]
 
 
 def test_realtime_assembly_stops_waiting_for_a_lost_tile_and_keeps_its_peers_aged() -> None:
@@ -174,7 +191,7 @@ def test_realtime_assembly_stops_waiting_for_a_lost_tile_and_keeps_its_peers_age
     assert view.next_deadline(lockstep=False) == pytest.approx(1.01)
     own = view.ready(1.02, lockstep=False)
     assert own is not None and own.tick == 2
-    held = view.peers(0.1, 3.0)
+    held = view.peers(0.1, 3.0, 7.5, 4.0)
     assert held.ids == ["b1"] and held.times.tolist() == [0.05]  # tick 1's data, older
 
 

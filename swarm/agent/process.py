@@ -491,7 +491,7 @@ class AgentProcess:
         t_now = latest.time + age  # the agent's estimate of the world's time now
         self.ages.append(age)
         assert self._view is not None
-        held = self._view.peers(t_now, c.peer_timeout)  # a peer unheard for peer_timeout: gone
+        held = self._view.peers(t_now, c.peer_timeout, float(pos[k, 0]), float(pos[k, 1]))
         ids, ppos, pvel, prad = held.ids, held.positions, held.velocities, held.radii
         pages = np.maximum(t_now - held.times, 0.0)
         me = measured

@@ -345,29 +345,38 @@ class TileView:
             for name in [n for n in self.held if n not in watched]:
                 del self.held[name]
 
-    def peers(self, t_now: float, timeout: float) -> PeerArrays:
-        """The bodies held other than the agent's own whose data is at most ``timeout`` [s]
-        older than ``t_now`` [s, simulated], in the world's body order (a body seen in two tiles
-        -- it crossed from a tile that did not come -- counts once, with its newest data)."""
+    def peers(self, t_now: float, timeout: float, x: float, y: float) -> PeerArrays:
+        """The bodies held other than the agent's own, within ``reach`` of ``(x, y)`` [m] (the
+        agent's measured position: a body farther away cannot come within the neighbour radius
+        while :meth:`covers` holds), whose data is at most ``timeout`` [s] older than ``t_now``
+        [s, simulated], in the world's body order (a body seen in two tiles -- it crossed from a
+        tile that did not come -- counts once, with its newest data)."""
         parts = [p for p in self.held.values() if t_now - p.time <= timeout and len(p.ids)]
         if not parts:
             z = np.zeros((0, 2))
             return PeerArrays([], z, z, np.zeros(0), np.zeros(0))
-        ids = [i for p in parts for i in p.ids]
-        order = np.concatenate([p.order for p in parts])
-        times = np.concatenate([np.full(len(p.ids), p.time) for p in parts])
-        rows = np.lexsort((-times, order)).tolist()  # by order, the newest first among equals
-        keep: list[int] = []
-        seen: set[str] = {self.agent_id}
-        for r in rows:  # a body in two tiles (it crossed from one that did not come): once
-            if ids[r] not in seen:
-                seen.add(ids[r])
-                keep.append(r)
-        idx = np.array(keep, dtype=np.int64)
-        pos = np.concatenate([p.positions for p in parts])[idx]
-        vel = np.concatenate([p.velocities for p in parts])[idx]
-        rad = np.concatenate([p.radii for p in parts])[idx]
-        return PeerArrays([ids[r] for r in keep], pos, vel, rad, times[idx])
+        counts = [len(p.ids) for p in parts]
+        pos = np.concatenate([p.positions for p in parts])
+        dx = pos[:, 0] - x
+        dy = pos[:, 1] - y
+        close = np.flatnonzero(dx * dx + dy * dy <= self.reach * self.reach)
+        all_times = np.repeat(np.array([p.time for p in parts]), counts)
+        order = np.concatenate([p.order for p in parts])[close]
+        times = all_times[close]
+        rows = np.lexsort((-times, order))  # by order (a body's identity), newest first
+        ordered = order[rows]
+        first = np.ones(len(rows), dtype=np.bool_)
+        first[1:] = ordered[1:] != ordered[:-1]  # a body seen in two tiles: its newest data
+        keep = close[rows[first]]
+        every = [i for p in parts for i in p.ids]
+        ids = [every[r] for r in keep.tolist()]
+        if self.agent_id in ids:
+            k = ids.index(self.agent_id)
+            del ids[k]
+            keep = np.concatenate([keep[:k], keep[k + 1 :]])
+        vel = np.concatenate([p.velocities for p in parts])[keep]
+        rad = np.concatenate([p.radii for p in parts])[keep]
+        return PeerArrays(ids, pos[keep], vel, rad, all_times[keep])
 
     def covers(self, x: float, y: float, need: float) -> bool:
         """Whether every body within ``need`` [m] of ``(x, y)`` is in a subscribed tile; if not,
