@@ -78,6 +78,12 @@ def register(subparsers: Any) -> None:
         metavar="S",
         help="end the run S wall-clock seconds after its clock started (process runs)",
     )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also write trajectories.gif (and trajectories.mp4 when imageio-ffmpeg is "
+        "installed: the video extra)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
@@ -100,7 +106,7 @@ def main(args: argparse.Namespace) -> int:
             scenario, out=Path(args.out) if args.out else None, seed=args.seed,
             transport=args.transport, progress=not args.no_progress,
             compensation=not args.no_compensation, agents_per_process=args.agents_per_process,
-            wall_limit=args.wall_limit,
+            wall_limit=args.wall_limit, video=args.video,
         )  # fmt: skip
     except RuntimeError as exc:
         import sys
@@ -110,4 +116,6 @@ def main(args: argparse.Namespace) -> int:
     console = Console()
     console.print(summary_table(result.report))
     console.print(f"run folder: {result.folder}")
+    if result.folder is not None:
+        console.print(f"replay: {result.folder / 'replay.html'} (open it in a browser)")
     return EXIT_OK

@@ -66,6 +66,7 @@ def run_scenario(
     plot: bool = True,
     agents_per_process: int = 1,
     wall_limit: float | None = None,
+    video: bool = False,
 ) -> RunResult:
     """Run ``scenario`` (overrides already applied) to its end.
 
@@ -82,6 +83,7 @@ def run_scenario(
         agents_per_process: process runs: 1 = one OS process per agent; K > 1 = agent hosts
             of K agents each (:mod:`swarm.agent.host`).
         wall_limit: process runs: end the run this many wall seconds after its clock started.
+        video: also write ``trajectories.gif`` (and ``.mp4`` with imageio-ffmpeg).
 
     Raises:
         InputError: an unknown transport, or a process run of a scenario without a file.
@@ -108,7 +110,7 @@ def run_scenario(
         annotate_from_scenario(record, scenario)
         if not write:
             return RunResult(None, report_dict(record), record)
-        write_run_folder(folder, record, scenario.load_grid(), plot=plot)
+        write_run_folder(folder, record, scenario.load_grid(), plot=plot, video=video)
         return RunResult(folder, load_report(folder), record)
     if not scenario.source.is_file():
         raise InputError(
@@ -128,6 +130,7 @@ def run_scenario(
             compensation=compensation,
             agents_per_process=agents_per_process,
             wall_limit=wall_limit,
+            video=video,
         ),
     )
     return RunResult(folder, report)

@@ -11,6 +11,9 @@
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
 ``swarm/<w>/map``                         queryable: anything -> ``MapData``
 ``swarm/<w>/plan/<id>``                   agent -> world: ``Plan`` (for report and plot)
+``swarm/<w>/paths/<id>``                  world -> observers: the ``Plan`` it accepted, relayed
+                                          (agents' samples reach only the world in a peer
+                                          topology) and repeated every few seconds
 ``swarm/<w>/events``                      world -> all: ``Event`` (every one, for observers)
 ``swarm/<w>/events/<id>``                 world -> agent ``<id>``: the events about it
 ``swarm/<w>/run``                         world -> agents: the run's own events (started, ended)
@@ -43,6 +46,8 @@ __all__ = [
     "map_key",
     "plan_key",
     "plan_wildcard",
+    "relayed_plan_key",
+    "relayed_plan_wildcard",
     "run_events_key",
     "spawn_key",
     "state_key",
@@ -125,6 +130,16 @@ def plan_key(world: str, agent_id: str) -> str:
 def plan_wildcard(world: str) -> str:
     """Every agent's planned path."""
     return f"swarm/{world}/plan/*"
+
+
+def relayed_plan_key(world: str, agent_id: str) -> str:
+    """One agent's planned path as the world relays it to observers."""
+    return f"swarm/{world}/paths/{agent_id}"
+
+
+def relayed_plan_wildcard(world: str) -> str:
+    """Every relayed planned path (``swarm view`` subscribes to this)."""
+    return f"swarm/{world}/paths/*"
 
 
 def events_key(world: str) -> str:
