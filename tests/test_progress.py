@@ -37,3 +37,11 @@ def test_disabled_prints_nothing_and_durations() -> None:
         bar.advance()
     assert out.getvalue() == ""
     assert [format_duration(s) for s in (5, 65, 3720)] == ["5s", "1m05s", "1h02m"]
+
+
+def test_say_prints_a_line_even_with_the_progress_off() -> None:
+    out = io.StringIO()
+    with Progress(2, "x", enabled=False, stream=out) as bar:
+        bar.say("swarm run: start-up: 4 agents ready after 1.0 s")
+        bar.advance()
+    assert out.getvalue() == "swarm run: start-up: 4 agents ready after 1.0 s\n"

@@ -32,20 +32,19 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
-from swarm.core.grid import OccupancyGrid
 from swarm.results.record import AgentStatus, RunRecord
-from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
 from world.broadcast import StateBroadcast
+from world.config import WorldConfig, controller_radius
 from world.physics import World
 from world.record import build_record
 from world.timeliness import Timeliness
@@ -58,88 +57,6 @@ __all__ = ["WorldConfig", "WorldProcess", "controller_radius", "serve"]
 _EPS = 1e-9
 _REPEAT_AFTER_SPAWN = 0.01  # [s, wall] a new agent subscribes to its tiles after its reply
 _RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Everything the world process needs. Times [s]: ``dt``, ``time_limit`` simulated (``None``
-    = serve until stopped); the ``*_timeout`` ones are wall-clock bounds. ``tile_size`` [m] of
-    the state tiles (:mod:`world.broadcast`): ``None`` = :meth:`tile_edge`'s default from the
-    neighbour radius, 0 = no tiles (the full state to everyone)."""
-
-    grid: OccupancyGrid
-    name: str = keys.DEFAULT_WORLD
-    scenario: str = "world"
-    dt: float = 0.01
-    rate: float = 20.0
-    time_limit: float | None = 120.0
-    mode: str = "lockstep"
-    realtime_factor: float = 1.0
-    schedule: tuple[AgentSpec, ...] = ()
-    controller: str = ""
-    params: dict[str, float] = field(default_factory=dict)
-    seed: int = 0
-    transport: str = "zenoh"
-    max_agents: int | None = 1000
-    end_when_done: bool = True
-    lockstep_timeout: float = 2.0
-    first_command_timeout: float = 60.0
-    spawn_timeout: float = 60.0
-    fail_timeout: float = 10.0
-    stale_after: float = 0.5
-    silence_timeout: float = 5.0
-    heartbeat: float = 0.25
-    tile_size: float | None = None
-
-    @classmethod
-    def from_scenario(
-        cls, scenario: Scenario, *, seed: int, transport: str, name: str
-    ) -> WorldConfig:
-        """The world of ``scenario`` (command-line overrides already applied)."""
-        w = scenario.world
-        return cls(
-            grid=scenario.load_grid(),
-            name=name,
-            scenario=scenario.name,
-            dt=w.dt,
-            rate=w.rate,
-            time_limit=w.time_limit,
-            mode=w.mode,
-            realtime_factor=w.realtime_factor,
-            schedule=tuple(scenario.agents),
-            controller=scenario.controller.name,
-            params=dict(scenario.controller.params),
-            seed=seed,
-            transport=transport,
-            tile_size=w.tile_size,
-        )
-
-    def tile_edge(self) -> float:
-        """The tile size [m] in force: ``tile_size``, or twice the neighbour radius of the
-        scenario's controller (its ``neighbour_radius`` / ORCA's ``neighbor_dist``; the default
-        radius for a controller that ignores its peers), so that an agent's neighbourhood spans
-        two to three tiles each way."""
-        if self.tile_size is not None:
-            return max(0.0, self.tile_size)
-        return 2.0 * controller_radius(self.controller, self.params)
-
-    @property
-    def steps_per_tick(self) -> int:
-        """Physics steps per broadcast, at least 1."""
-        return max(1, round(1.0 / (self.rate * self.dt)))
-
-
-def controller_radius(controller: str, params: dict[str, float]) -> float:
-    """The neighbour radius [m] of ``controller`` with ``params`` (the default radius when it has
-    none, ignores its peers, or the parameters do not make sense: the agent will say why)."""
-    from swarm.control.registry import DEFAULT_CONTROLLER, params_from_mapping
-
-    try:
-        p = params_from_mapping(controller or DEFAULT_CONTROLLER, params)
-    except Exception:
-        return DEFAULT_NEIGHBOUR_RADIUS
-    r = float(getattr(p, "neighbour_radius", getattr(p, "neighbor_dist", 0.0)) or 0.0)
-    return r if r > 0 else DEFAULT_NEIGHBOUR_RADIUS
 
 
 @dataclass

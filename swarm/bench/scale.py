@@ -79,6 +79,14 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="skip the one-agent figures (CPU to the first command, PSS, CPU per tick)",
     )
+    p.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="instead of --agents: run this scenario (repeatable) in realtime to its end, one "
+        "process per agent up to --single-max, and add its outcome (arrived, contacts)",
+    )
     p.add_argument("--json", default="runs/bench-scale.json", help="write the results here")
     p.set_defaults(func=main)
 
@@ -157,59 +165,93 @@ def _hosted(cmd: str) -> int:
 def run_one(
     n: int, *, rate: float, seconds: float, warmup: float, single_max: int, host_size: int
 ) -> dict[str, Any]:
-    """One run with ``n`` agents; the result row."""
+    """One run with ``n`` agents on the generated grid (module docstring); the result row."""
     k = 1 if n <= single_max else host_size
     with tempfile.TemporaryDirectory(prefix="swarm-scale-") as tmp:
         folder = Path(tmp)
         scenario = write_scenario(folder, n, rate)
-        out = folder / "run"
-        argv = [sys.executable, "-m", "swarm", "run", str(scenario), "--out", str(out),
-                "--agents-per-process", str(k), "--wall-limit", str(warmup + seconds),
-                "--no-progress"]  # fmt: skip
-        launcher = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                    text=True)  # fmt: skip
-        try:
-            assert launcher.stderr is not None
-            started = None
-            for line in launcher.stderr:
-                if "start-up:" in line:
-                    started = time.monotonic()
-                    break
-            if started is None:
-                raise RuntimeError(f"the run of {n} agents did not start (exit "
-                                   f"{launcher.wait()})")  # fmt: skip
-            time.sleep(max(0.0, started + warmup - time.monotonic()))
-            procs = _children(launcher.pid)
-            cpu0 = {pid: _cpu(pid) for pid, _ in procs}
-            t0 = time.monotonic()
-            time.sleep(seconds * 0.9)
-            wall = time.monotonic() - t0
-            cpu1 = {pid: _cpu(pid) for pid, _ in procs}
-            pss = {pid: _pss_mib(pid) for pid, _ in procs}
-            rest = launcher.stderr.read()
-            code = launcher.wait(timeout=600)
-        finally:
-            if launcher.poll() is None:
-                launcher.terminate()
-                launcher.wait(timeout=60)
-        if code != 0:
-            raise RuntimeError(f"swarm run exited {code}: {rest[-2000:]}")
-        report = json.loads((out / "report.json").read_text())
-        stats = []
-        for log in (out / "logs").glob("*.log"):
-            for line in log.read_text(errors="replace").splitlines():
-                if line.startswith("swarm-agent-stats "):
-                    stats.append(json.loads(line.split(" ", 1)[1]))
+        limit = ["--wall-limit", str(warmup + seconds)]
+        return _measure(scenario, folder / "run", n, k, rate=rate, seconds=seconds,
+                        warmup=warmup, extra_args=limit)  # fmt: skip
+
+
+def run_scenario_file(
+    path: Path, *, seconds: float, warmup: float, single_max: int, host_size: int
+) -> dict[str, Any]:
+    """The scenario ``path`` in realtime to its end (its own rate); the result row with its
+    outcome: ``arrived``, ``contacts`` (agent-agent and agent-obstacle), ``makespan_s``."""
+    from swarm.scenario.loader import load_scenario
+
+    sc = load_scenario(path)
+    n = len(sc.agents)
+    k = 1 if n <= single_max else host_size
+    with tempfile.TemporaryDirectory(prefix="swarm-scale-") as tmp:
+        row = _measure(path, Path(tmp) / "run", n, k, rate=float(sc.world.rate), seconds=seconds,
+                       warmup=warmup, extra_args=["--mode", "realtime"])  # fmt: skip
+    row["scenario"] = sc.name
+    return row
+
+
+def _measure(
+    scenario: Path,
+    out: Path,
+    n: int,
+    k: int,
+    *,
+    rate: float,
+    seconds: float,
+    warmup: float,
+    extra_args: list[str],
+) -> dict[str, Any]:
+    """Run ``scenario`` with ``swarm run`` into ``out``, sample /proc for ``seconds`` from
+    ``warmup`` after its clock started; the result row."""
+    argv = [sys.executable, "-m", "swarm", "run", str(scenario), "--out", str(out),
+            "--agents-per-process", str(k), *extra_args, "--no-progress"]  # fmt: skip
+    launcher = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)  # fmt: skip
+    try:
+        assert launcher.stderr is not None
+        started = None
+        for line in launcher.stderr:
+            if "start-up:" in line:
+                started = time.monotonic()
+                break
+        if started is None:
+            raise RuntimeError(f"the run of {n} agents did not start (exit "
+                               f"{launcher.wait()})")  # fmt: skip
+        time.sleep(max(0.0, started + warmup - time.monotonic()))
+        procs = _children(launcher.pid)
+        cpu0 = {pid: _cpu(pid) for pid, _ in procs}
+        t0 = time.monotonic()
+        time.sleep(seconds * 0.9)
+        wall = time.monotonic() - t0
+        cpu1 = {pid: _cpu(pid) for pid, _ in procs}
+        pss = {pid: _pss_mib(pid) for pid, _ in procs}
+        launcher_pss = _pss_mib(launcher.pid)
+        rest = launcher.stderr.read()
+        code = launcher.wait(timeout=600)
+    finally:
+        if launcher.poll() is None:
+            launcher.terminate()
+            launcher.wait(timeout=60)
+    if code != 0:
+        raise RuntimeError(f"swarm run exited {code}: {rest[-2000:]}")
+    report = json.loads((out / "report.json").read_text())
+    stats = []
+    for log in (out / "logs").glob("*.log"):
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("swarm-agent-stats "):
+                stats.append(json.loads(line.split(" ", 1)[1]))
     agent_cpu: list[float] = []
     agent_pss: list[float] = []
-    world_cpu = None
+    world_cpu = world_pss = None
     for pid, cmd in procs:
         c0, c1, p = cpu0.get(pid), cpu1.get(pid), pss.get(pid)
         if c0 is None or c1 is None:
             continue
         pct = 100.0 * (c1 - c0) / wall
         if " world " in cmd:
-            world_cpu = pct
+            world_cpu, world_pss = pct, p
             continue
         per = _hosted(cmd)
         agent_cpu += [pct / per] * per
@@ -221,6 +263,7 @@ def run_one(
     expected = answered.get("expected") or 0
     msgs = sum(s["msgs"] for s in stats)
     nbytes = sum(s["bytes"] for s in stats)
+    coll = report.get("collisions", {})
     return {
         "agents": n,
         "processes": math.ceil(n / k),
@@ -236,12 +279,18 @@ def run_one(
         "agent_pss_mib_median": float(np.median(agent_pss)) if agent_pss else None,
         "agent_pss_mib_total": float(np.sum(agent_pss)) if agent_pss else None,
         "world_cpu_pct": world_cpu,
+        "world_pss_mib": world_pss,
+        "total_pss_mib": sum(v for v in [*pss.values(), launcher_pss] if v is not None),
         "startup_s": extra.get("startup_s"),
         "arrived_or_driving": sum(a["status"] in ("arrived", "timeout") for a in report["agents"]),
         "lost": report.get("statuses", {}).get("lost", 0),
         "coverage_short_ticks": sum(s["coverage_short"] for s in stats),
         "world_late_ticks": extra.get("world_late_ticks"),
         "world_ticks": extra.get("world_ticks"),
+        "arrived": report.get("arrived", 0),
+        "contacts": coll.get("agent_agent", 0) + coll.get("agent_obstacle", 0),
+        "makespan_s": report.get("makespan"),
+        "wall_s": report.get("wall_time"),
         "window_s": round(wall, 1),
         "cores": os.cpu_count(),
     }
@@ -256,6 +305,9 @@ def main(args: argparse.Namespace) -> int:
         counts = [int(v) for v in args.agents.split(",") if v.strip()]
     except ValueError:
         raise InputError(f"not a list of integers: {args.agents!r}", field="--agents") from None
+    for file in args.scenario:
+        if not Path(file).is_file():
+            raise InputError("no such scenario file", file=file, field="--scenario")
     if not counts or min(counts) < 1:
         raise InputError("need agent counts >= 1", field="--agents")
     if not (args.rate > 0 and args.seconds > 0 and args.warmup >= 0):
@@ -276,14 +328,20 @@ def main(args: argparse.Namespace) -> int:
               f"tick with {tk['neighbours']} neighbours ({tk['tick_cpu_ms_median_cold']:.3f} ms "
               f"with a tick period between ticks); kernels: {st['backend']}")  # fmt: skip
     runs = []
-    for n in counts:
+    for file in args.scenario:
+        print(f"bench scale: {file} in realtime ...", file=sys.stderr, flush=True)
+        runs.append(run_scenario_file(Path(file), seconds=args.seconds, warmup=args.warmup,
+                                      single_max=args.single_max,
+                                      host_size=args.host_size))  # fmt: skip
+    for n in [] if args.scenario else counts:
         print(f"bench scale: {n} agents ...", file=sys.stderr, flush=True)
         runs.append(run_one(n, rate=args.rate, seconds=args.seconds, warmup=args.warmup,
                             single_max=args.single_max, host_size=args.host_size))  # fmt: skip
-    table = Table(title=f"scale: realtime at {args.rate:g} Hz, {os.cpu_count()} cores")
+    title = "scenarios" if args.scenario else f"at {args.rate:g} Hz"
+    table = Table(title=f"scale: realtime {title}, {os.cpu_count()} cores")
     cols = ("agents", "processes", "answered", "lat. p50 [ms]", "p99 [ms]", "bytes/agent/tick",
             "msgs/agent/tick", "agent CPU [%]", "agent PSS [MiB]", "world CPU [%]",
-            "start-up [s]", "lost")  # fmt: skip
+            "total PSS [MiB]", "start-up [s]", "lost", "arrived", "contacts")  # fmt: skip
     for col in cols:
         table.add_column(col, justify="right")
 
@@ -295,7 +353,8 @@ def main(args: argparse.Namespace) -> int:
                       f(r["latency_p50_ms"]), f(r["latency_p99_ms"]),
                       f(r["bytes_in_per_agent_tick"], 0), f(r["msgs_in_per_agent_tick"]),
                       f(r["agent_cpu_pct_median"], 2), f(r["agent_pss_mib_median"]),
-                      f(r["world_cpu_pct"]), f(r["startup_s"]), str(r["lost"]))  # fmt: skip
+                      f(r["world_cpu_pct"]), f(r["total_pss_mib"], 0), f(r["startup_s"]),
+                      str(r["lost"]), str(r["arrived"]), str(r["contacts"]))  # fmt: skip
     Console(width=None if sys.stdout.isatty() else 170).print(table)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
