@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 from pathlib import Path
 from typing import Any
@@ -11,9 +12,12 @@ from swarm.core.errors import EXIT_OK, InputError
 
 __all__ = ["main", "register"]
 
+log = logging.getLogger(__name__)
+
 
 def register(subparsers: Any) -> None:
     """Add ``swarm world`` to ``subparsers``."""
+    from swarm.cli.helptext import RESOLUTION_HELP, controller_help
     from swarm.cli.options import add_name_argument, add_zenoh_arguments
 
     p = subparsers.add_parser(
@@ -30,7 +34,7 @@ def register(subparsers: Any) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", metavar="S.toml", help="scenario file")
     src.add_argument("--map", metavar="MAP", help="map file (.png/.pgm, ROS .yaml, MovingAI .map)")
-    p.add_argument("--resolution", type=float, default=None, help="map resolution [m/cell]")
+    p.add_argument("--resolution", type=float, default=None, metavar="R", help=RESOLUTION_HELP)
     add_name_argument(p)
     p.add_argument(
         "--out",
@@ -49,7 +53,8 @@ def register(subparsers: Any) -> None:
         default=None,
         help="clock mode (default: the scenario's, realtime with --map)",
     )
-    p.add_argument("--controller", default=None, help="override the scenario's controller")
+    p.add_argument("--controller", default=None,
+                   help=controller_help("the scenario's; with --map each agent's own"))  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed recorded in the report (0)")
     p.add_argument("--rate", type=float, default=20.0, help="broadcast rate with --map [Hz]")
     p.add_argument("--dt", type=float, default=0.01, help="physics step with --map [s]")
@@ -67,7 +72,7 @@ def register(subparsers: Any) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Serve the world of ``args`` until it ends or a signal stops it."""
-    from swarm.cli.options import zenoh_options
+    from swarm.cli.options import describe_session, zenoh_options
     from swarm.transport.zenoh import open_transport
     from swarm.wire import keys
     from world.process import WorldConfig, WorldProcess, serve
@@ -116,7 +121,17 @@ def main(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    process = WorldProcess(config, open_transport(zenoh_options(args), "world"))
+    options = zenoh_options(args)
+    process = WorldProcess(config, open_transport(options, "world"))
+    g = config.grid
+    limit = "none" if config.time_limit is None else f"{config.time_limit:g} s"
+    log.info(
+        f"world {config.name!r} up ({describe_session(options, 'world')}): map {g.source}, "
+        f"{g.width} x {g.height} cells of {g.resolution:g} m ({g.width * g.resolution:g} x "
+        f"{g.height * g.resolution:g} m), {config.mode} clock, {config.rate:g} Hz, dt "
+        f"{config.dt:g} s, time limit {limit}, {len(config.schedule)} scheduled agents, "
+        f"controller {config.controller or 'each agent its own (default dipole-flow)'}"
+    )
     stream = None
     try:
         if args.out:

@@ -13,8 +13,8 @@ fills numba's cache for the processes.
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 import time
 
 import numpy as np
@@ -55,7 +55,7 @@ def warm_caches(controller: str = "dipole-flow") -> float:
         )
         ctrl.command(me, peers, 0.0)
     except Exception as exc:  # a warm-up must never stop a run
-        print(f"swarm: numba warm-up skipped: {exc}", file=sys.stderr)
+        logging.getLogger(__name__).warning("numba warm-up skipped: %s", exc)
     return time.perf_counter() - t0
 
 

@@ -162,7 +162,9 @@ class SpawnReply:
     [simulated s per wall s] of a realtime world; ``neighbour_radius`` [m] the default
     neighbour radius of the world's agents (``swarm.control.neighbours``); ``tile_size`` [m]
     and ``tile_origin`` [m, world frame] of the spatial key space (:mod:`swarm.wire.tiles`;
-    ``tile_size`` 0: the world publishes only the full state)."""
+    ``tile_size`` 0: the world publishes only the full state). A refusal says why in
+    ``reason``; ``bad_input`` when the request itself is wrong (start or goal outside the map or
+    in an inflated obstacle, a bad radius: the agent exits 2, as ``swarm plan`` does)."""
 
     TAG: ClassVar[str] = "spawned"
     id: str
@@ -180,6 +182,7 @@ class SpawnReply:
     realtime_factor: float = 1.0
     tile_size: float = 0.0
     tile_origin: tuple[float, float] = (0.0, 0.0)
+    bad_input: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -451,6 +454,7 @@ def _dec_spawned(d: dict[str, Any], tag: str) -> SpawnReply:
         realtime_factor=f.number(d, "realtime_factor", tag) if "realtime_factor" in d else 1.0,
         tile_size=f.number(d, "tile_size", tag) if "tile_size" in d else 0.0,
         tile_origin=f.pair(d, "tile_origin", tag) if "tile_origin" in d else (0.0, 0.0),
+        bad_input=bool(f.need(d, "bad_input", bool, tag)) if "bad_input" in d else False,
     )
 
 
@@ -555,13 +559,15 @@ class DropCounter:
         self.counts: dict[str, int] = {}
 
     def drop(self, err: MessageError, key: str = "") -> None:
-        """Count ``err``; print it on stderr the first time its reason occurs."""
-        import sys
+        """Count ``err``; log it (warning) the first time its reason occurs."""
+        import logging
 
         n = self.counts.get(err.reason, 0)
         self.counts[err.reason] = n + 1
         if n == 0:
-            print(f"{self.owner}: dropped a bad message on {key or '?'}: {err}", file=sys.stderr)
+            logging.getLogger(__name__).warning(
+                "%s: dropped a bad message on %s: %s", self.owner, key or "?", err
+            )
 
     @property
     def total(self) -> int:
