@@ -16,7 +16,6 @@ import pytest
 
 from swarm.agent.tiles import TileView
 from swarm.control.controllers.dipole_flow import DipoleFlowController
-from swarm.control.registry import register_controller
 from swarm.control.state import AgentState, FloatArray, Neighbours
 from swarm.core.grid import OccupancyGrid
 from swarm.runtime.inproc import run_inproc
@@ -224,9 +223,6 @@ class _Spy(DipoleFlowController):
         return super().command(me, peers, t_)
 
 
-register_controller("tile-spy", _Spy)
-
-
 def _border_agents() -> list[AgentSpec]:
     """Agents exactly on the borders and corners of 4 m tiles, and one crossing the corner
     (12, 12) diagonally, on the open 24 m map."""
@@ -245,10 +241,17 @@ def _border_agents() -> list[AgentSpec]:
 
 
 @pytest.mark.parametrize("tile_size", [4.0, 1.5])
-def test_every_peer_within_the_radius_reaches_the_controller(tile_size: float) -> None:
+def test_every_peer_within_the_radius_reaches_the_controller(
+    tile_size: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """On 4 m tiles (the radius) and 1.5 m tiles (a neighbourhood of many tiles): at every
     command, every other body within the neighbour radius of the agent is among its peers,
     in the world's body order; and it is not the whole swarm."""
+    from swarm.control import registry
+
+    # registered for this test only (the CLI help lists every registered controller)
+    monkeypatch.setitem(registry._LOADED, "tile-spy", _Spy)
+    monkeypatch.setitem(registry._PARAMS, "tile-spy", _Spy.params_type)
     grid = OccupancyGrid(np.zeros((240, 240), dtype=bool), resolution=0.1, source="open24")
     agents = _border_agents()
     sc = make_scenario(

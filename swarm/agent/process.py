@@ -591,7 +591,6 @@ def report_exit(agent: AgentProcess, code: int) -> int:
     state messages and bytes received, uncovered ticks, tile subscription changes: what the
     benchmarks read). Returns ``code``."""
     import json
-    import sys
 
     aid = agent.config.id
     if agent.drops.total:
@@ -604,11 +603,13 @@ def report_exit(agent: AgentProcess, code: int) -> int:
         ages = np.array(agent.ages) * 1e3
         log.info(f"agent {aid}: data age median {np.median(ages):.0f} ms, p99 "
                  f"{np.percentile(ages, 99):.0f} ms")  # fmt: skip
-    msgs, nbytes = agent.traffic()
-    stats = {"id": aid, "ticks": agent.ticks_answered, "msgs": msgs, "bytes": nbytes,
-             "coverage_short": agent.coverage_short,
-             "tile_changes": agent._view.changes if agent._view is not None else 0}  # fmt: skip
-    print(f"swarm-agent-stats {json.dumps(stats)}", file=sys.stderr)  # read by the benchmarks
+    if isinstance(agent, AgentProcess):  # the line the benchmarks read from the agent's log
+        msgs, nbytes = agent.traffic()
+        view = agent._view
+        stats = {"id": aid, "ticks": agent.ticks_answered, "msgs": msgs, "bytes": nbytes,
+                 "coverage_short": agent.coverage_short,
+                 "tile_changes": view.changes if view is not None else 0}  # fmt: skip
+        log.info("swarm-agent-stats %s", json.dumps(stats))
     if code != EXIT_OK:  # the reason on stderr (docs/contract.md), also with --quiet
         log.warning("swarm agent %s: %s", aid, agent.reason)
     return code

@@ -240,8 +240,9 @@ def _measure(
     stats = []
     for log in (out / "logs").glob("*.log"):
         for line in log.read_text(errors="replace").splitlines():
-            if line.startswith("swarm-agent-stats "):
-                stats.append(json.loads(line.split(" ", 1)[1]))
+            at = line.find("swarm-agent-stats {")
+            if at >= 0:  # the agent's last log line (swarm.agent.process.report_exit)
+                stats.append(json.loads(line[at:].split(" ", 1)[1]))
     agent_cpu: list[float] = []
     agent_pss: list[float] = []
     world_cpu = world_pss = None
