@@ -13,12 +13,13 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+import pytest
 from conftest import OPEN_MAP, THREE, Procs, write_scenario
 
 from swarm.agent.host import AgentHost
 from swarm.agent.process import AgentConfig, AgentProcess
+from swarm.control import registry
 from swarm.control.controllers.flow import FlowController
-from swarm.control.registry import register_controller
 from swarm.control.state import AgentState, FloatArray, Neighbours
 from swarm.core.maps import load_map
 from swarm.scenario.spec import AgentSpec
@@ -71,10 +72,10 @@ class _Crashing(FlowController):
         return super().command(me, peers, t)
 
 
-register_controller("crashing-flow", _Crashing)
-
-
-def test_a_failing_hosted_agent_takes_only_itself_down() -> None:
+def test_a_failing_hosted_agent_takes_only_itself_down(monkeypatch: pytest.MonkeyPatch) -> None:
+    # registered for this test only (the CLI help lists every registered controller)
+    monkeypatch.setitem(registry._LOADED, "crashing-flow", _Crashing)
+    monkeypatch.setitem(registry._PARAMS, "crashing-flow", _Crashing.params_type)
     bus = InProcBus()
     specs = [AgentSpec("ok1", (3.0, 3.0), (7.0, 3.0)), AgentSpec("boom", (3.0, 6.0), (7.0, 6.0)),
              AgentSpec("ok2", (3.0, 9.0), (7.0, 9.0))]  # fmt: skip
