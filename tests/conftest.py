@@ -105,11 +105,15 @@ class Procs:
 
     def swarm(self, *args: str) -> subprocess.Popen[str]:
         """Start ``python -m swarm ARGS`` (stdout/stderr captured as text)."""
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        return self.start([sys.executable, "-m", "swarm", *args])
+
+    def start(self, argv: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+        """Start ``argv`` (with ``env`` added to the environment) in a process group of its
+        own, so that a wrapper (``faketime CMD``) and what it runs end together."""
+        full = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "swarm", *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-            env=env, start_new_session=True,
+            argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+            env=full, start_new_session=True,
         )  # fmt: skip
         self.procs.append(proc)
         return proc
@@ -119,13 +123,13 @@ class Procs:
         below = [d for d in descendants(os.getpid()) if d[0] not in self._before | own]
         for p in self.procs:
             if p.poll() is None:
-                os.kill(p.pid, signal.SIGTERM)
+                _signal_group(p.pid, signal.SIGTERM)
         deadline = time.monotonic() + 5
         for p in self.procs:
             try:
                 p.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                os.kill(p.pid, signal.SIGKILL)
+                _signal_group(p.pid, signal.SIGKILL)
                 p.wait()
         end_tree(below)  # what a launcher could not end (or left behind when it was killed)
         for pid, _start in below:  # orphans re-parented to us: reap them (no zombies)
@@ -133,6 +137,18 @@ class Procs:
             if st is not None and st[0] == os.getpid():
                 with contextlib.suppress(ChildProcessError):
                     os.waitpid(pid, 0)
+
+
+def _signal_group(pid: int, sig: int) -> None:
+    """Send ``sig`` to the process group that ``pid`` leads (it was started in a session of its
+    own, so the group is the process and whatever it ran), or to ``pid`` alone."""
+    try:
+        if os.getpgid(pid) == pid:
+            os.killpg(pid, sig)
+        else:
+            os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
 
 
 @pytest.fixture

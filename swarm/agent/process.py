@@ -16,12 +16,14 @@ Life of an agent:
    controller (which selects its neighbours) -> :class:`~swarm.wire.messages.Command`,
 5. arrival (the controller's test) -> ``arrived`` command; exits 0 once the world confirmed it.
 
-Faults (``docs/runtime.md``): in realtime the agent knows each state's age from its wall stamp
-and predicts itself (from the commands it sent) and its peers (by their velocities) to "now",
-growing the peers' radii with the age. It exits 3 "declared lost" when the world says so (a
-frozen process that resumed too late). The world is gone when its liveliness token disappears
-(at once: zenoh keeps the token alive from its own threads, so a world stalled by a loaded CPU
-keeps it; a killed world's goes in milliseconds, a frozen or cut-off one's after the 2 s lease)
+Faults (``docs/runtime.md``): in realtime the agent knows each state's age from its wall stamp,
+measured against the world's clock (:class:`~swarm.agent.clock.ClockOffset`: the hosts' clocks
+need not agree), and predicts itself (from the commands it sent) and its peers (by their
+velocities) to "now", growing the peers' radii with the age. It exits 3 "declared lost" when
+the world says so (a frozen process that resumed too late). The world is gone when its
+liveliness token disappears (at once: zenoh keeps the token alive from its own threads, so a
+world stalled by a loaded CPU keeps it; a killed world's goes in milliseconds, a frozen or
+cut-off one's after the 2 s lease)
 or, as a fallback, when no state came for ``world_timeout`` [s, wall] (10 s: a world under load
 or holding its lockstep clock can be silent for seconds). The agent then stops, waits with a
 bounded back-off for a world of the same name, re-spawns at its last known position and goes
@@ -37,6 +39,7 @@ from __future__ import annotations
 import bisect
 import logging
 import math
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,6 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.agent.clock import ClockOffset, Pinger
 from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
@@ -54,6 +58,7 @@ from swarm.wire import messages as m
 
 __all__ = ["AgentConfig", "AgentProcess", "predict_own", "report_exit", "run_agent"]
 
+_HOST = socket.gethostname()  # sent with the spawn request: report.json records it
 log = logging.getLogger(__name__)
 
 
@@ -201,6 +206,9 @@ class AgentProcess:
         self._backoff = 0.2
         self._last_position: tuple[float, float] | None = None
         self._sent: list[tuple[float, NDArray[np.float64]]] = []
+        self._world_clock = ClockOffset()  # our wall clock minus the world's
+        self._map_sent = 0.0
+        self._pinger = Pinger(transport, keys.stats_key(w))
 
     # ------------------------------------------------------------------ main step
     def poll(self) -> int | None:
@@ -279,7 +287,7 @@ class AgentProcess:
     def _request(self) -> m.SpawnRequest:
         c = self.config
         return m.SpawnRequest(c.id, self._start, c.goal, c.radius, c.max_speed, c.controller,
-                              c.pid)  # fmt: skip
+                              c.pid, _HOST)  # fmt: skip
 
     def _poll_spawn(self, now: float) -> None:
         c = self.config
@@ -317,6 +325,7 @@ class AgentProcess:
                 if self._token is None:
                     self._token = self.transport.declare_token(keys.alive_key(c.world, c.id))
                 self._query = self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout)
+                self._map_sent = now
                 self._phase = "map"
                 return
         if self.respawns and now - self._orphan_since > c.world_gone_timeout:
@@ -339,6 +348,8 @@ class AgentProcess:
         if replies is None:
             return
         self._query = None
+        if replies:
+            self._world_clock.observe_round_trip(now - self._map_sent, now)
         grid_msg = None
         for raw in replies:
             try:
@@ -393,6 +404,8 @@ class AgentProcess:
         self._orphan_since = now
         self._backoff = 0.2
         self._query = None
+        if self._view is not None:
+            self._view.discard()  # states sent before it went do not say it is back
 
     def _resume(self, now: float) -> None:
         log.info("agent %s: the world still has our body; going on", self.config.id)
@@ -421,6 +434,7 @@ class AgentProcess:
             if view is not None:
                 view.forget()
             self._sent.clear()
+            self._world_clock.reset()  # a new world, perhaps on another host
             log.info("agent %s: world back; re-spawning at %s", c.id, self._start)
             return
         if now - self._orphan_since > c.world_gone_timeout:
@@ -434,13 +448,18 @@ class AgentProcess:
         c = self.config
         view = self._view
         assert view is not None and self._reply is not None
-        if view.receive(self.drops, now):
+        clock, wall = self._world_clock, self.wall()
+        if view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now)):
             self._last_state_wall = now
         elif self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
             # The token is the world's presence (its DELETE arrives at once); silence alone is
             # only a fallback, with a long timeout: a world on a loaded machine, or holding its
             # lockstep clock, can stall for seconds. Before the first state only the token tells.
             self._orphan(now, f"no state for {c.world_timeout:g} s")
+            return
+        self._poll_ping(now)
+        if self._last_tick >= 0 and view.foreign:  # bodies are never removed: another world
+            self._orphan(now, "a world without our body took its place")
             return
         latest = view.ready(now, lockstep=self._reply.mode == "lockstep")
         if latest is None or latest.tick <= self._last_tick:
@@ -475,15 +494,21 @@ class AgentProcess:
         self._view.follow(self._start[0], self._start[1], -2)
 
     def _age(self, st: m.State) -> float:
-        """How old ``st`` is now [s, simulated]: the world's wall stamp against ours (0 in
-        lockstep, where the world waits for us, or when the clocks disagree)."""
+        """How old ``st`` is now [s, simulated]: the world's wall stamp against our wall clock
+        corrected by the estimated offset between the two (:mod:`swarm.agent.clock`); 0 in
+        lockstep, where the world waits for us, or without a stamp."""
         assert self._reply is not None
         if self._reply.mode != "realtime" or st.stamp <= 0:
             return 0.0
-        wall_age = self.wall() - st.stamp
-        if not 0.0 <= wall_age < 5.0:  # clocks not synchronised: cannot tell
-            return 0.0
-        return wall_age * self._reply.realtime_factor
+        return self._world_clock.age(st.stamp, self.wall()) * self._reply.realtime_factor
+
+    def _poll_ping(self, now: float) -> None:
+        """Realtime: a round trip to the world now and then bounds the one-way delay."""
+        assert self._reply is not None
+        if self._reply.mode == "realtime":
+            rtt = self._pinger.poll(now)
+            if rtt is not None:
+                self._world_clock.observe_round_trip(rtt, now)
 
     def _drive(self, latest: m.State, k: int, now: float) -> None:
         c = self.config

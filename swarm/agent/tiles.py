@@ -25,6 +25,7 @@ margin while starved), it subscribes to every tile until it finds itself again.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,6 +143,7 @@ class TileView:
         self._own: dict[int, tuple[m.State, float]] = {}  # tick -> (own part, wall time it came)
         self._newest = -1  # newest tick of any part
         self._done = -1  # last tick handed out
+        self.foreign = False  # a full state without our body came after we drove: another world
         self._anchor: tuple[float, float] | None = None
         self._all: Subscription | None = None  # every tile (or the full state)
         self._without_own = 0
@@ -222,9 +224,15 @@ class TileView:
             self._all = None
 
     # ------------------------------------------------------------------ receiving
-    def receive(self, drops: m.DropCounter, now: float) -> bool:
+    def receive(
+        self,
+        drops: m.DropCounter,
+        now: float,
+        stamped: Callable[[float], None] | None = None,
+    ) -> bool:
         """Take in what was received (the :data:`_NEWEST` newest messages of each tile); ``True``
-        if any state came (the world is there)."""
+        if any state came (the world is there). ``stamped`` is called with the world's wall
+        stamp of every state taken in (the agent's clock-offset estimate)."""
         got = False
         for sub in self._subscriptions():
             items = sub.drain()
@@ -242,6 +250,10 @@ class TileView:
                     drops.drop(m.MessageError("type", f"{msg.TAG} on a state key"), item.key)
                     continue
                 got = True
+                if stamped is not None and msg.stamp > 0:
+                    stamped(msg.stamp)
+                if not msg.tile and self.agent_id not in msg.ids and self._done >= 0:
+                    self.foreign = True  # a full state without our body: not our world
                 self._offer(msg, now)
         return got
 
@@ -255,8 +267,14 @@ class TileView:
         if msg.tick not in self._own and self.agent_id in msg.ids:
             self._own[msg.tick] = (msg, now)
 
+    def discard(self) -> None:
+        """Drop what was received and not taken in yet (sent before the world went)."""
+        for sub in self._subscriptions():
+            sub.drain()
+
     def forget(self) -> None:
         """Drop every tick received and every peer (the world restarted: ticks begin anew)."""
+        self.foreign = False
         self._latest.clear()
         self._own.clear()
         self.held.clear()
