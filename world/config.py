@@ -1,21 +1,25 @@
-"""The world process's configuration: :class:`WorldConfig`, what ``swarm world`` and the
-in-process runner build from a scenario."""
+"""The world process's configuration: :class:`WorldConfig` (what ``swarm world`` and the
+in-process runner build from a scenario) and :func:`controller_radius` (the neighbour radius a
+controller uses, from which the state tiles are sized)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from swarm.control.params import DEFAULT_NEIGHBOUR_RADIUS
 from swarm.core.grid import OccupancyGrid
 from swarm.scenario.spec import AgentSpec, MapChangeSpec, MoverSpec, Scenario
 from swarm.wire import keys
 
-__all__ = ["WorldConfig"]
+__all__ = ["WorldConfig", "controller_radius"]
 
 
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything the world process needs. Times [s]: ``dt``, ``time_limit`` simulated (``None``
-    = serve until stopped); the ``*_timeout`` ones are wall-clock bounds."""
+    = serve until stopped); the ``*_timeout`` ones are wall-clock bounds. ``tile_size`` [m] of
+    the state tiles (:mod:`world.broadcast`): ``None`` = :meth:`tile_edge`'s default from the
+    neighbour radius, 0 = no tiles (the full state to everyone)."""
 
     grid: OccupancyGrid
     name: str = keys.DEFAULT_WORLD
@@ -41,6 +45,7 @@ class WorldConfig:
     stale_after: float = 0.5
     silence_timeout: float = 5.0
     heartbeat: float = 0.25
+    tile_size: float | None = None
 
     @classmethod
     def from_scenario(
@@ -64,9 +69,32 @@ class WorldConfig:
             params=dict(scenario.controller.params),
             seed=seed,
             transport=transport,
+            tile_size=w.tile_size,
         )
+
+    def tile_edge(self) -> float:
+        """The tile size [m] in force: ``tile_size``, or twice the neighbour radius of the
+        scenario's controller (its ``neighbour_radius`` / ORCA's ``neighbor_dist``; the default
+        radius for a controller that ignores its peers), so that an agent's neighbourhood spans
+        two to three tiles each way."""
+        if self.tile_size is not None:
+            return max(0.0, self.tile_size)
+        return 2.0 * controller_radius(self.controller, self.params)
 
     @property
     def steps_per_tick(self) -> int:
         """Physics steps per broadcast, at least 1."""
         return max(1, round(1.0 / (self.rate * self.dt)))
+
+
+def controller_radius(controller: str, params: dict[str, float]) -> float:
+    """The neighbour radius [m] of ``controller`` with ``params`` (the default radius when it has
+    none, ignores its peers, or the parameters do not make sense: the agent will say why)."""
+    from swarm.control.registry import DEFAULT_CONTROLLER, params_from_mapping
+
+    try:
+        p = params_from_mapping(controller or DEFAULT_CONTROLLER, params)
+    except Exception:
+        return DEFAULT_NEIGHBOUR_RADIUS
+    r = float(getattr(p, "neighbour_radius", getattr(p, "neighbor_dist", 0.0)) or 0.0)
+    return r if r > 0 else DEFAULT_NEIGHBOUR_RADIUS

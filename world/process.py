@@ -48,20 +48,24 @@ from swarm.results.record import AgentStatus, RunRecord
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
-from world.config import WorldConfig
+from world.broadcast import StateBroadcast
+from world.config import WorldConfig, controller_radius
 from world.edits import MapEditor
 from world.movers import Movers
 from world.physics import World
 from world.record import build_record
+from world.serve import serve
+from world.timeliness import Timeliness
 
 if TYPE_CHECKING:
     from swarm.results.stream import RunStream
 
-__all__ = ["WorldConfig", "WorldProcess", "serve"]
+__all__ = ["WorldConfig", "WorldProcess", "controller_radius", "serve"]
 
 log = logging.getLogger(__name__)
 
 _EPS = 1e-9
+_REPEAT_AFTER_SPAWN = 0.01  # [s, wall] a new agent subscribes to its tiles after its reply
 _RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
 
 
@@ -135,11 +139,16 @@ class WorldProcess:
         self._hold_since: dict[str, float] = {}
         self._announced: dict[str, float] = {}
         self._last_beat = -math.inf
-        self._last_state: bytes | None = None
+        self._spawned_wall: float | None = None  # a spawn answered: repeat the tick soon
+        self._held = False  # the last poll held the boundary (for the schedule)
+        self._states = StateBroadcast(transport, w, config.grid.origin, config.tile_edge())
         self._rows: list[NDArray[np.float64]] = []
         self._index: dict[str, int] = {}
         self._started_wall = time.monotonic()
         self._ended_wall: float | None = None
+        period = 1.0 / (config.rate * config.realtime_factor)
+        self.timeliness = Timeliness(period, 0.5 * period, config.silence_timeout)
+        self._born = clock()  # on the injectable clock, for the start-up time
         self._map_bytes = m.encode(m.MapData.from_grid(config.grid))
         self.stream: RunStream | None = None  # the run folder written as the run goes
         self._relayed: dict[str, bytes] = {}  # plans relayed to observers (swarm view)
@@ -154,6 +163,12 @@ class WorldProcess:
     def _running(self) -> list[_Agent]:
         return [a for a in self.agents.values() if a.status == "running"]
 
+    def _paced(self) -> bool:
+        """Whether the wall clock paces the ticks: realtime once the clock started (before, the
+        world waits for the agents due at the start, as in lockstep), or nobody is driving."""
+        started = self.timeliness.started is not None
+        return (self.config.mode == "realtime" and started) or not self._running()
+
     # ------------------------------------------------------------------ main step
     def poll(self) -> bool:
         """Handle everything received, maybe advance one tick. ``False`` once the run ended."""
@@ -167,7 +182,7 @@ class WorldProcess:
         self._read_control()
         self._serve_maps()
         self._serve_stats()
-        self._serve_edits()
+        self._announce_maps(self.editor.serve(self._edit.drain(), self.time, self.drops))
         self._check_silence(now)
         self._pending.extend(self._read_spawns())
         if self.finished:
@@ -180,9 +195,10 @@ class WorldProcess:
                     return False
                 if self._holding(now):
                     self._beat(now)
+                    self._held = True
                     return True
-                for change in self.editor.due(self.time):
-                    self._announce_map(change)
+                self._held = False
+                self._announce_maps(self.editor.due(self.time))
                 for mover in self.movers.spawn_due(self.world, self.time):
                     self._event("spawned", mover, "mover (non-cooperative)")
                 self._apply_spawns()
@@ -198,7 +214,7 @@ class WorldProcess:
 
     def next_wakeup(self) -> float:
         """Wall seconds the driver may sleep before the next :meth:`poll` is due."""
-        if self.config.mode == "realtime" or not self._running():
+        if self._paced() and not self._held:  # holding: it waits for a request (it wakes on one)
             period = 1.0 / (self.config.rate * self.config.realtime_factor)
             return max(0.0, min(0.05, self._tick_wall + period - self.clock()))
         return 0.05
@@ -219,8 +235,10 @@ class WorldProcess:
                 continue
             if msg.tick < a.answered:
                 continue
+            current = msg.tick == self.tick and msg.tick > a.answered
             if self.config.mode == "realtime" and msg.tick == self.tick:
                 self.latencies.append(now - self._tick_wall)
+            self.timeliness.on_command(a.id, current=current)
             a.answered = msg.tick
             a.last_wall = now
             a.velocity = msg.velocity
@@ -296,13 +314,12 @@ class WorldProcess:
         for q in self._map.drain():
             q.reply(self._map_bytes)
 
-    def _serve_edits(self) -> None:
-        """Live map edits (``swarm edit``): applied at once, or refused with the reason."""
-        for change in self.editor.serve(self._edit.drain(), self.time, self.drops):
+    def _announce_maps(self, changes: list[m.MapChange]) -> None:
+        """Publish each new map version (the diff, and the map for the queryable)."""
+        for change in changes:
             self._announce_map(change)
 
     def _announce_map(self, change: m.MapChange) -> None:
-        """Publish map version ``change.version`` (the diff, and the map for the queryable)."""
         self._map_bytes = m.encode(m.MapData.from_grid(self.world.grid, change.version))
         self._reach = Reachability(self.world.grid)  # spawns are checked on the map as it is
         self.transport.publish(keys.map_changes_key(self.config.name), m.encode(change))
@@ -317,13 +334,15 @@ class WorldProcess:
             q.reply(m.encode(st))
 
     def _check_silence(self, now: float) -> None:
-        """Realtime: a running agent silent for ``silence_timeout`` [s, wall] is lost."""
-        cfg = self.config
-        if cfg.mode != "realtime":
+        """Realtime: a running agent silent for ``silence_timeout`` [s, wall] while the world
+        kept time is lost (hung); on an overloaded machine it is only late
+        (:mod:`world.timeliness`)."""
+        if self.config.mode != "realtime":
             return
-        for a in self._running():
-            if a.answered >= 0 and now - a.last_wall > cfg.silence_timeout:
-                self._finish(a, "lost", "lost", f"no command for {now - a.last_wall:.1f} s")
+        talking = [a.id for a in self._running() if a.answered >= 0]
+        for agent_id, silent in self.timeliness.silence(talking, now):
+            a = self.agents[agent_id]
+            self._finish(a, "lost", "lost", f"no command for {silent:.1f} s (the world kept time)")
 
     def _read_spawns(self) -> list[tuple[m.SpawnRequest, IncomingQuery]]:
         out = []
@@ -338,6 +357,7 @@ class WorldProcess:
                 q.reply_error(f"expected a spawn request, got {msg.TAG}")
                 continue
             out.append((msg, q))
+            self._event("schedule", msg.id, "requested")  # its process is up (the launcher paces)
         return out
 
     # ------------------------------------------------------------------ the clock
@@ -364,7 +384,8 @@ class WorldProcess:
                 if spec.id in requested:
                     continue
                 self._announce(spec.id, "spawn", now)
-                if self.config.mode == "lockstep" and not self._timed_out(spec.id, now, "spawn"):
+                wait = self.config.mode == "lockstep" or self.timeliness.started is None
+                if wait and not self._timed_out(spec.id, now, "spawn"):
                     hold = True
             a = self.agents.get(spec.id)
             if (
@@ -410,7 +431,7 @@ class WorldProcess:
 
     def _tick_done(self, now: float) -> bool:
         cfg = self.config
-        if cfg.mode == "realtime" or not self._running():
+        if self._paced():
             period = 1.0 / (cfg.rate * cfg.realtime_factor)
             return now - self._tick_wall >= period
         waited = now - self._tick_wall
@@ -470,10 +491,13 @@ class WorldProcess:
                         params=dict(cfg.params),
                         neighbour_radius=DEFAULT_NEIGHBOUR_RADIUS,
                         realtime_factor=cfg.realtime_factor,
+                        tile_size=self._states.tile_size,
+                        tile_origin=self._states.origin,
                     )
                 )
             )
             self._event("spawned", req.id, f"pid {req.pid}")
+            self._spawned_wall = self.clock()
             log.info(f"spawned agent {req.id} at {req.start}, goal {req.goal}, radius "
                      f"{req.radius:g} m, pid {req.pid}, t = {self.time:.2f} s")  # fmt: skip
         self._pending = keep
@@ -489,16 +513,22 @@ class WorldProcess:
                 flags[k] |= m.FLAG_PARKED
             if agent_id in self.movers.ids:
                 flags[k] |= m.FLAG_MOVER
+        vmax = (
+            float(np.max(np.hypot(st.velocities[:, 0], st.velocities[:, 1]))) if len(flags) else 0.0
+        )
         msg = m.State(self.tick, st.time, st.ids, st.positions, st.velocities, st.radii, flags,
-                      stamp=time.time())  # fmt: skip
-        self._last_state = m.encode(msg)
-        self.transport.publish(keys.state_key(self.config.name), self._last_state)
+                      stamp=time.time(), vmax=vmax)  # fmt: skip
+        self._states.publish(msg)
         self._tick_wall = now
         self._last_beat = now
-        for k, agent_id in enumerate(st.ids):
-            idx = self._index.setdefault(agent_id, len(self._index))
-            p, v = st.positions[k], st.velocities[k]
-            self._rows.append(np.array([st.time, idx, p[0], p[1], v[0], v[1]]))
+        if st.ids:  # one block per tick: (t, agent index, x, y, vx, vy) per body
+            idx = [self._index.setdefault(agent_id, len(self._index)) for agent_id in st.ids]
+            block = np.empty((len(idx), 6))
+            block[:, 0] = st.time
+            block[:, 1] = idx
+            block[:, 2:4] = st.positions
+            block[:, 4:6] = st.velocities
+            self._rows.append(block)
         if self.stream is not None:  # swarm/results/stream.py: flushed as it goes
             status = [self.agents[i].status if i in self.agents else "running" for i in st.ids]
             self.stream.state(msg, status, self.world.contact_points)
@@ -507,12 +537,21 @@ class WorldProcess:
 
     def _beat(self, now: float) -> None:
         """Repeat the last state while waiting, so late joiners and lost samples recover."""
-        if self._last_state is not None and now - self._last_beat >= self.config.heartbeat:
-            self.transport.publish(keys.state_key(self.config.name), self._last_state)
+        soon = self._spawned_wall is not None and now - self._spawned_wall >= _REPEAT_AFTER_SPAWN
+        if soon or now - self._last_beat >= self.config.heartbeat:
+            self._states.repeat()
             self._last_beat = now
+            self._spawned_wall = None
 
     def _advance(self, now: float) -> None:
         cfg = self.config
+        t = self.timeliness
+        if t.started is None:
+            t.start(now, self._born)
+            n = len(self._running())
+            self._event("started", "", f"{n} agents ready after {t.startup or 0.0:.1f} s")
+        late = now - self._tick_wall - t.period if cfg.mode == "realtime" else 0.0
+        t.on_tick([a.id for a in self._running()], late)
         ids: list[str] = []
         vel: list[tuple[float, float]] = []
         for a in self._running():
@@ -556,7 +595,13 @@ class WorldProcess:
 
     def _event(self, kind: str, agent_id: str = "", detail: str = "") -> None:
         ev = m.Event(kind, self.time, self.tick, agent_id, detail)  # type: ignore[arg-type]
-        self.transport.publish(keys.events_key(self.config.name), m.encode(ev))
+        data = m.encode(ev)
+        w = self.config.name
+        self.transport.publish(keys.events_key(w), data)
+        if agent_id and kind != "schedule":
+            self.transport.publish(keys.agent_events_key(w, agent_id), data)
+        elif kind in ("started", "ended"):
+            self.transport.publish(keys.run_events_key(w), data)
         if self.stream is not None:
             self.stream.event(ev)
 
@@ -589,7 +634,9 @@ class WorldProcess:
     # ------------------------------------------------------------------ results
     def record(self) -> RunRecord:
         """The :class:`~swarm.results.record.RunRecord` of the run so far."""
-        return build_record(self)
+        rec = build_record(self)
+        rec.extra.update(self.timeliness.extra())
+        return rec
 
     def close(self) -> None:
         """Withdraw the world's token and close the transport."""
@@ -597,19 +644,3 @@ class WorldProcess:
             self._token.undeclare()
         finally:
             self.transport.close()
-
-
-def serve(process: WorldProcess, should_stop: Callable[[], bool] = lambda: False) -> RunRecord:
-    """Drive ``process`` until its run ends or ``should_stop()``; returns its record.
-
-    The loop sleeps in ``transport.wait`` between polls (no busy waiting)."""
-    try:
-        while process.poll():
-            if should_stop():
-                process.stop("stopped by a signal")
-                break
-            process.transport.wait(process.next_wakeup())
-        return process.record()
-    finally:
-        if process.drops.total:
-            log.warning("dropped %d bad messages %s", process.drops.total, process.drops.counts)

@@ -36,7 +36,6 @@ not the world package (pymunk), the map readers (PIL) or any plotting or table l
 
 from __future__ import annotations
 
-import bisect
 import logging
 import math
 import socket
@@ -49,13 +48,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.agent.clock import ClockOffset, Pinger
+from swarm.agent.predict import predict_own
+from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
 from swarm.transport.base import PendingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
 
-__all__ = ["AgentConfig", "AgentProcess", "predict_own", "run_agent"]
+__all__ = ["AgentConfig", "AgentProcess", "predict_own", "report_exit", "run_agent"]
 
 _HOST = socket.gethostname()  # sent with the spawn request: report.json records it
 log = logging.getLogger(__name__)
@@ -76,6 +77,12 @@ class AgentConfig:
     still there (the token vanishing means it at once); the agent then waits for a world of the
     same name, re-spawns at its last known position, and gives up after ``world_gone_timeout``
     (exit 3 "world gone").
+
+    State tiles (:mod:`swarm.agent.tiles`): the agent receives every tile within its
+    controller's neighbour radius plus ``tile_margin`` [m] (room for the age of the data: its
+    own and its peers' motion, 2 m = two bodies at 1 m/s for ``stop_age``), lets a tile go
+    beyond ``tile_hysteresis`` [m] more, and in realtime waits at most ``tile_wait`` [s, wall]
+    for the rest of a tick.
     """
 
     id: str
@@ -97,6 +104,9 @@ class AgentConfig:
     peer_timeout: float = 3.0
     max_accel: float = 3.0
     uncertainty_cap: float = 1.0
+    tile_margin: float = 2.0
+    tile_hysteresis: float = 1.0
+    tile_wait: float = 0.01
 
     @classmethod
     def from_spec(cls, spec: AgentSpec, *, world: str, **options: Any) -> AgentConfig:
@@ -111,49 +121,6 @@ class AgentConfig:
             world=world,
             **options,
         )
-
-
-@dataclass
-class _Peer:
-    position: NDArray[np.float64]
-    velocity: NDArray[np.float64]
-    radius: float
-    time: float  # [s, simulated] the data describes
-
-
-def predict_own(
-    position: NDArray[np.float64],
-    velocity: NDArray[np.float64],
-    t0: float,
-    t1: float,
-    commands: list[tuple[float, NDArray[np.float64]]],
-    max_accel: float,
-    step: float = 0.01,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Where a body measured at ``position`` / ``velocity`` [m, m/s, world frame] at simulated
-    time ``t0`` [s] is at ``t1``, given the ``commands`` it was sent (``(time [s], velocity
-    (2,))``, oldest first): its velocity moves toward the command in force with at most
-    ``max_accel`` [m/s^2] (the world's actuator model), integrated with ``step`` [s]."""
-    p = np.array(position, dtype=np.float64)
-    v = np.array(velocity, dtype=np.float64)
-    if not t1 > t0:
-        return p, v
-    times = [c[0] for c in commands]
-    t = t0
-    while t < t1 - 1e-12:
-        h = min(step, t1 - t)
-        k = bisect.bisect_right(times, t + 1e-12) - 1
-        if k >= 0:
-            dv = commands[k][1] - v
-            n = float(np.hypot(dv[0], dv[1]))
-            lim = max_accel * h
-            v_new = v + (dv if n <= lim else dv * (lim / n))
-        else:
-            v_new = v
-        p = p + 0.5 * (v + v_new) * h
-        v = v_new
-        t += h
-    return p, v
 
 
 class AgentProcess:
@@ -178,11 +145,14 @@ class AgentProcess:
         self.ticks_answered = 0
         self.respawns = 0
         self.ages: list[float] = []  # [s] age of the state each command was computed from
-        self._state_sub = transport.subscribe(keys.state_key(w), capacity=4)
-        self._events = transport.subscribe(keys.events_key(w), capacity=256)
+        self.coverage_short = 0  # ticks whose data was older than the tiles' margin covers
+        self._view: TileView | None = None  # the state tiles, once the world told their size
+        self._events = (  # its own events and the run's, not every agent's
+            transport.subscribe(keys.agent_events_key(w, config.id), capacity=256),
+            transport.subscribe(keys.run_events_key(w), capacity=16),
+        )
         self._changes = transport.subscribe(keys.map_changes_key(w), capacity=64)
         self._keeper: Any = None  # swarm.agent.replan.PathKeeper, once planned
-        self._movers: set[str] = set()  # ids of non-cooperative bodies (people) seen
         self._world_alive = transport.subscribe_liveliness(keys.world_alive_key(w), history=True)
         self._phase = "spawn"
         self._started = clock()
@@ -202,7 +172,6 @@ class AgentProcess:
         self._orphan_since = 0.0
         self._backoff = 0.2
         self._last_position: tuple[float, float] | None = None
-        self._peers: dict[str, _Peer] = {}
         self._sent: list[tuple[float, NDArray[np.float64]]] = []
         self._world_clock = ClockOffset()  # our wall clock minus the world's
         self._map_sent = 0.0
@@ -241,12 +210,15 @@ class AgentProcess:
         phase = self._phase
         if phase == "spawn":
             if self._query is not None:
-                return 0.02
+                return 0.05  # a reply does not ring the doorbell: look again soon
             return max(0.0, min(2.0, self._retry_at - self.clock()))
         if phase in ("map", "ack"):
             return 0.02
         if phase == "orphan":
             return self._backoff
+        if self._view is not None and self._reply is not None:
+            due = self._view.next_deadline(self._reply.mode == "lockstep") - self.clock()
+            return max(0.0, min(0.5, due))
         return 0.5
 
     def _exit(self, code: int, reason: str = "") -> int:
@@ -256,7 +228,7 @@ class AgentProcess:
 
     def _read_events(self) -> None:
         c = self.config
-        for item in self._events.drain():
+        for item in [x for sub in self._events for x in sub.drain()]:
             try:
                 ev = m.decode(item.payload)
             except m.MessageError as exc:
@@ -314,6 +286,7 @@ class AgentProcess:
                     )
                     return
                 self._reply = msg
+                self._watch_tiles(msg)
                 log.info(f"agent {c.id}: spawned at {self._start} in world {c.world!r} (t = "
                          f"{msg.time:.2f} s, {msg.mode} clock)")  # fmt: skip
                 if self._token is None:
@@ -391,6 +364,8 @@ class AgentProcess:
                  "inflation and loading the compiled planner)")  # fmt: skip
         self._keeper = keeper
         self._controller = keeper.controller
+        if self._view is not None:
+            self._view.set_reach(self._reach(float(self._controller.neighbour_radius)))
         self._phase = "run"
         self._last_state_wall = now
         self._poll_run(now)
@@ -405,7 +380,8 @@ class AgentProcess:
         self._orphan_since = now
         self._backoff = 0.2
         self._query = None
-        self._state_sub.drain()  # states sent before it went do not say it is back
+        if self._view is not None:
+            self._view.discard()  # states sent before it went do not say it is back
 
     def _resume(self, now: float) -> None:
         log.info("agent %s: the world still has our body; going on", self.config.id)
@@ -415,17 +391,13 @@ class AgentProcess:
     def _poll_orphan(self, now: float) -> None:
         c = self.config
         back = self._world_up
-        for item in self._state_sub.drain():
-            try:
-                st = m.decode(item.payload)
-            except m.MessageError as exc:
-                self.drops.drop(exc, item.key)
-                continue
-            if isinstance(st, m.State):
-                if c.id in st.ids and self._controller is not None and st.tick >= self._last_tick:
-                    self._resume(now)  # states again, with our body: only a hiccup
-                    return
-                back = True
+        view = self._view
+        if view is not None and view.receive(self.drops, now):
+            own = view.ready(now, lockstep=False)
+            if own is not None and self._controller is not None and own.tick >= self._last_tick:
+                self._resume(now)  # states again, with our body: only a hiccup
+                return
+            back = True
         if back:
             # A restarted world has no bodies: ask again where we last were.
             if self._last_position is not None:
@@ -435,7 +407,8 @@ class AgentProcess:
             self._retry_at = now
             self._retry_delay = 0.2
             self._last_tick = -1
-            self._peers.clear()
+            if view is not None:
+                view.forget()
             self._sent.clear()
             self._world_clock.reset()  # a new world, perhaps on another host
             log.info("agent %s: world back; re-spawning at %s", c.id, self._start)
@@ -449,31 +422,23 @@ class AgentProcess:
     # ------------------------------------------------------------------ driving
     def _poll_run(self, now: float) -> None:
         c = self.config
-        latest: m.State | None = None
-        for item in self._state_sub.drain():
-            try:
-                msg = m.decode(item.payload)
-            except m.MessageError as exc:
-                self.drops.drop(exc, item.key)
-                continue
-            if isinstance(msg, m.State) and not msg.tile:
-                latest = msg if latest is None or msg.tick >= latest.tick else latest
-                if msg.stamp > 0:
-                    self._world_clock.observe(msg.stamp, self.wall(), now)
-        self._poll_ping(now)
-        if latest is None:
+        view = self._view
+        assert view is not None and self._reply is not None
+        clock, wall = self._world_clock, self.wall()
+        if view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now)):
+            self._last_state_wall = now
+        elif self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
             # The token is the world's presence (its DELETE arrives at once); silence alone is
             # only a fallback, with a long timeout: a world on a loaded machine, or holding its
             # lockstep clock, can stall for seconds. Before the first state only the token tells.
-            if self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
-                self._orphan(now, f"no state for {c.world_timeout:g} s")
+            self._orphan(now, f"no state for {c.world_timeout:g} s")
             return
-        self._last_state_wall = now
-        if c.id not in latest.ids:
-            if self._last_tick >= 0:  # bodies are never removed: this is another world
-                self._orphan(now, "a world without our body took its place")
-            return  # else: not in this state yet
-        if latest.tick <= self._last_tick:
+        self._poll_ping(now)
+        if self._last_tick >= 0 and view.foreign:  # bodies are never removed: another world
+            self._orphan(now, "a world without our body took its place")
+            return
+        latest = view.ready(now, lockstep=self._reply.mode == "lockstep")
+        if latest is None or latest.tick <= self._last_tick:
             return
         k = latest.ids.index(c.id)
         self._last_tick = latest.tick
@@ -487,6 +452,27 @@ class AgentProcess:
                 self._send(latest.tick, (0.0, 0.0), "running", self._keeper.waiting)
                 return
         self._drive(latest, k, now)
+        view.follow(float(latest.positions[k, 0]), float(latest.positions[k, 1]), latest.tick)
+
+    def _reach(self, neighbour_radius: float) -> float:
+        """How far around itself [m] the agent must receive its peers."""
+        return max(neighbour_radius, 0.0) + self.config.tile_margin
+
+    def _watch_tiles(self, reply: m.SpawnReply) -> None:
+        """Follow the state tiles the world's ``reply`` describes, around the start."""
+        c = self.config
+        geometry = (reply.tile_size, reply.tile_origin)
+        if self._view is not None and (self._view.size, self._view.origin) != geometry:
+            self._view.close()  # a restarted world with other tiles
+            self._view = None
+        if self._view is None:
+            radius = reply.neighbour_radius
+            if self._controller is not None:
+                radius = float(self._controller.neighbour_radius)
+            self._view = TileView(self.transport, c.world, c.id, size=reply.tile_size,
+                                  origin=reply.tile_origin, reach=self._reach(radius),
+                                  hysteresis=c.tile_hysteresis, wait=c.tile_wait)  # fmt: skip
+        self._view.follow(self._start[0], self._start[1], -2)
 
     def _follow_map(self, position: tuple[float, float]) -> None:
         """Take the world's map changes; replan when one cuts the path (swarm.agent.replan)."""
@@ -538,21 +524,10 @@ class AgentProcess:
         age = self._age(latest)
         t_now = latest.time + age  # the agent's estimate of the world's time now
         self.ages.append(age)
-        self._movers.update(pid for i, pid in enumerate(latest.ids)
-                            if latest.flags[i] & m.FLAG_MOVER)  # fmt: skip
-        for i, pid in enumerate(latest.ids):
-            if i != k:
-                self._peers[pid] = _Peer(pos[i], latest.velocities[i], float(latest.radii[i]),
-                                         latest.time)  # fmt: skip
-        ids = [pid for pid, p in self._peers.items() if t_now - p.time <= c.peer_timeout]
-        self._peers = {pid: self._peers[pid] for pid in ids}
-        if ids:
-            ppos = np.array([self._peers[i].position for i in ids])
-            pvel = np.array([self._peers[i].velocity for i in ids])
-            prad = np.array([self._peers[i].radius for i in ids])
-            pages = np.maximum(t_now - np.array([self._peers[i].time for i in ids]), 0.0)
-        else:
-            ppos, pvel, prad, pages = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+        assert self._view is not None
+        held = self._view.peers(t_now, c.peer_timeout, float(pos[k, 0]), float(pos[k, 1]))
+        ids, ppos, pvel, prad = held.ids, held.positions, held.velocities, held.radii
+        pages = np.maximum(t_now - held.times, 0.0)
         me = measured
         if c.compensation and age > 0:
             p_me, v_me = predict_own(pos[k], latest.velocities[k], latest.time, t_now, self._sent,
@@ -562,13 +537,18 @@ class AgentProcess:
             if not getattr(params, "extrapolate_peers", False):
                 ppos = ppos + pvel * pages[:, None]
             prad = prad + np.minimum(0.5 * c.max_accel * pages**2, c.uncertainty_cap)
+        if 0 < age <= c.stop_age:  # did the tiles cover every peer that can now be near?
+            shift = float(np.hypot(*(me.position - pos[k])))
+            need = float(self._controller.neighbour_radius) + latest.vmax * age + shift
+            if not self._view.covers(float(pos[k, 0]), float(pos[k, 1]), need):
+                self.coverage_short += 1
         # Every fresh peer goes to the controller, which selects its neighbours itself
         # (swarm.control.neighbours). Without compensation the agent is blind to the age of its
         # data (ages 0), so a controller that extrapolates by age does not compensate either.
         shown_ages = pages if c.compensation else np.zeros(len(ids))
-        if ids and self._movers:  # people yield to no one (swarm.control.movers)
-            movers = [i in self._movers for i in ids]
-            prad = as_seen_by(self._controller, me, ppos, pvel, prad, movers,
+        movers = (held.flags & m.FLAG_MOVER) != 0
+        if movers.any():  # people yield to no one (swarm.control.movers)
+            prad = as_seen_by(self._controller, me, ppos, pvel, prad, movers.tolist(),
                               1.0 / self._reply.rate + pages)  # fmt: skip
         peers = Neighbours(tuple(ids), ppos, pvel, prad, shown_ages)
         if age > c.stop_age:
@@ -600,6 +580,10 @@ class AgentProcess:
         if self._acked or now - self._ack_since > self.config.ack_timeout:
             self._exit(self._final_code, self.reason)
 
+    def traffic(self) -> tuple[int, int]:
+        """``(messages, bytes)`` of state the agent received so far."""
+        return self._view.traffic() if self._view is not None else (0, 0)
+
     def close(self) -> None:
         """Withdraw the token and close the transport."""
         try:
@@ -623,6 +607,16 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
             agent.transport.wait(agent.next_wakeup())
     finally:
         agent.close()
+    return report_exit(agent, code)
+
+
+def report_exit(agent: AgentProcess, code: int) -> int:
+    """Say on stderr how ``agent`` ended: bad messages dropped, impairment, data ages, the
+    reason when it did not arrive, and one ``swarm-agent-stats {json}`` line (ticks answered,
+    state messages and bytes received, uncovered ticks, tile subscription changes: what the
+    benchmarks read). Returns ``code``."""
+    import json
+
     aid = agent.config.id
     if agent.drops.total:
         log.warning(f"agent {aid}: dropped {agent.drops.total} bad messages {agent.drops.counts}")
@@ -634,6 +628,13 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
         ages = np.array(agent.ages) * 1e3
         log.info(f"agent {aid}: data age median {np.median(ages):.0f} ms, p99 "
                  f"{np.percentile(ages, 99):.0f} ms")  # fmt: skip
+    if isinstance(agent, AgentProcess):  # the line the benchmarks read from the agent's log
+        msgs, nbytes = agent.traffic()
+        view = agent._view
+        stats = {"id": aid, "ticks": agent.ticks_answered, "msgs": msgs, "bytes": nbytes,
+                 "coverage_short": agent.coverage_short,
+                 "tile_changes": view.changes if view is not None else 0}  # fmt: skip
+        log.info("swarm-agent-stats %s", json.dumps(stats))
     if code != EXIT_OK:  # the reason on stderr (docs/contract.md), also with --quiet
         log.warning("swarm agent %s: %s", aid, agent.reason)
     return code

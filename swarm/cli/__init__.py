@@ -12,13 +12,25 @@ arrive.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from importlib import import_module
 
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, InputError
 
-COMMANDS = ("run", "demo", "world", "agent", "router", "plan", "view", "edit", "bench")
+COMMANDS = (
+    "run",
+    "demo",
+    "world",
+    "agent",
+    "agent-host",
+    "router",
+    "plan",
+    "view",
+    "edit",
+    "bench",
+)
 
 
 def _version() -> str:
@@ -59,9 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         try:
-            module = import_module(f"swarm.cli.{name}")
+            module = import_module(f"swarm.cli.{name.replace('-', '_')}")
         except ModuleNotFoundError as exc:
-            if exc.name != f"swarm.cli.{name}":
+            if exc.name != f"swarm.cli.{name.replace('-', '_')}":
                 raise
             continue  # command not built yet
         module.register(sub)
@@ -73,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # One BLAS thread per process: a swarm is many small processes on few cores, and OpenBLAS
+    # starting a thread pool per core in each costs every agent ~0.1 s of CPU at import.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -67,6 +67,21 @@ def register(subparsers: Any) -> None:
         help="agents do not compensate the age of their data (for the fault benchmark)",
     )
     p.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="host K agents per OS process (swarm agent-host) instead of one process per agent "
+        "(1, the default)",
+    )
+    p.add_argument(
+        "--wall-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="end the run S wall-clock seconds after its clock started (process runs)",
+    )
+    p.add_argument(
         "--video",
         action="store_true",
         help="also write trajectories.gif (and trajectories.mp4 when imageio-ffmpeg is "
@@ -93,7 +108,8 @@ def main(args: argparse.Namespace) -> int:
         result = run_scenario(
             scenario, out=Path(args.out) if args.out else None, seed=args.seed,
             transport=args.transport, progress=not args.no_progress,
-            compensation=not args.no_compensation, video=args.video,
+            compensation=not args.no_compensation, agents_per_process=args.agents_per_process,
+            wall_limit=args.wall_limit, video=args.video,
         )  # fmt: skip
     except RuntimeError as exc:
         import sys

@@ -5,7 +5,14 @@ never hear each other. It starts ``python -m swarm world`` (listening on that po
 run folder), connects its own Zenoh session to it, and then follows the world's ``schedule``
 events: ``spawn`` starts ``python -m swarm agent`` for that agent (runtime injection, honouring
 ``spawn_at``), ``fail`` SIGKILLs that agent's process (``fail_at``). In lockstep the world holds
-its clock until each of these has happened, so the run stays deterministic.
+its clock until each of these has happened, so the run stays deterministic; a realtime world
+holds it at the start until the agents due then are ready.
+
+Starts are paced (:class:`swarm.runtime.pacing.StartQueue`: a few processes in their start-up
+at a time, not a storm) and the start-up time is printed when the clock starts. With
+``agents_per_process`` K > 1 the scenario's agents go, in order, K to a ``python -m swarm
+agent-host`` process (:mod:`swarm.agent.host`), started when its first agent is due; the host
+starts and drops its agents on the world's schedule itself.
 
 Every child is started in its own session and kept in :class:`Children`; whatever happens
 (end, Ctrl-C, SIGTERM, an exception in the launcher) every child still running is terminated,
@@ -30,6 +37,7 @@ from types import FrameType
 
 from swarm.results.report import load_report
 from swarm.runtime.lifeline import parent_death_hook
+from swarm.runtime.pacing import StartQueue
 from swarm.runtime.progress import Progress
 from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.wire import keys
@@ -50,7 +58,9 @@ def free_port() -> int:
 @dataclass(frozen=True)
 class LaunchOptions:
     """How to launch: ``out`` run folder, ``seed``, optional overrides already applied to the
-    scenario except ``controller`` (passed to the world), ``progress`` bar on stderr."""
+    scenario except ``controller`` (passed to the world), ``progress`` bar on stderr,
+    ``agents_per_process`` (1: one process per agent; K: agent hosts of K), ``wall_limit``
+    [s, wall]: end the run that long after its clock started (``None``: at its end)."""
 
     out: Path
     seed: int = 0
@@ -58,6 +68,8 @@ class LaunchOptions:
     progress: bool = True
     world_start_timeout: float = 60.0
     compensation: bool = True
+    agents_per_process: int = 1
+    wall_limit: float | None = None
     video: bool = False
 
 
@@ -128,9 +140,7 @@ def _python() -> list[str]:
     return [sys.executable, "-m", "swarm"]
 
 
-def _agent_argv(
-    spec: AgentSpec, world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
-) -> list[str]:
+def _common_argv(scenario: Scenario, options: LaunchOptions) -> list[str]:
     net = scenario.network
     extra = ["--seed", str(options.seed)]
     if net.delay_ms or net.jitter_ms or net.loss:
@@ -138,6 +148,21 @@ def _agent_argv(
                   "--net-loss", repr(net.loss)]  # fmt: skip
     if not options.compensation:
         extra.append("--no-compensation")
+    return extra
+
+
+def _host_argv(
+    ids: list[str], world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
+) -> list[str]:
+    return [*_python(), "agent-host", "--scenario", str(scenario.source), "--agents",
+            ",".join(ids), "--name", world, "--connect", endpoint,
+            *_common_argv(scenario, options)]  # fmt: skip
+
+
+def _agent_argv(
+    spec: AgentSpec, world: str, endpoint: str, scenario: Scenario, options: LaunchOptions
+) -> list[str]:
+    extra = _common_argv(scenario, options)
     return [
         *_python(), "agent",
         "--id", spec.id,
@@ -170,6 +195,17 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
     logs = out / "logs"
     children = Children()
     specs = {a.id: a for a in scenario.agents}
+    k = max(1, options.agents_per_process)
+    order = [a.id for a in scenario.agents]
+    groups = {f"host-{g + 1}": order[i : i + k] for g, i in enumerate(range(0, len(order), k))}
+    process_of = {a: (name if k > 1 else a) for name, ids in groups.items() for a in ids}
+
+    def start(name: str) -> None:
+        if k > 1:
+            argv = _host_argv(groups[name], world, endpoint, scenario, options)
+        else:
+            argv = _agent_argv(specs[name], world, endpoint, scenario, options)
+        children.start(name, argv, logs / f"{name}.log")
 
     def on_term(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt
@@ -201,7 +237,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         warm_caches(options.controller or scenario.controller.name)
         transport = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
         events = transport.subscribe(keys.events_key(world), capacity=100_000)
-        states = transport.subscribe(keys.state_key(world), capacity=2)
+        clock = transport.subscribe(keys.clock_key(world), capacity=2)
         alive = transport.subscribe_liveliness(keys.world_alive_key(world), history=True)
         deadline = time.monotonic() + options.world_start_timeout
         up = False
@@ -215,9 +251,11 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                     f"{options.world_start_timeout:g} s (see {logs / 'world.log'})"
                 )
             transport.wait(0.1)
-        started: set[str] = set()
+        queue = StartQueue(start)
         started_wall = time.monotonic()
         limit = scenario.world.time_limit
+        clock_started: float | None = None
+        asked_end = False
         show = options.progress and sys.stderr.isatty()
         with Progress(limit, scenario.name, unit="s simulated", enabled=show) as bar:
             while wproc.poll() is None:
@@ -226,27 +264,36 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         ev = m.decode(item.payload)
                     except m.MessageError:
                         continue
-                    if not isinstance(ev, m.Event) or ev.kind != "schedule":
+                    if not isinstance(ev, m.Event):
                         continue
-                    if ev.detail == "spawn" and ev.agent in specs and ev.agent not in started:
-                        started.add(ev.agent)
-                        child = children.start(
-                            ev.agent,
-                            _agent_argv(specs[ev.agent], world, endpoint, scenario, options),
-                            logs / f"{ev.agent}.log",
-                        )
-                        log.debug(
-                            f"started agent {ev.agent} (pid {child.pid}) at t = {sim_t:.2f} s"
-                        )
-                    elif ev.detail == "fail":
-                        children.kill(ev.agent)
-                latest = states.drain()
+                    if ev.kind == "started":
+                        clock_started = time.monotonic()
+                        left = f"{queue.starting} still starting"
+                        bar.say(f"swarm run: start-up: {ev.detail} ({left})")
+                    elif ev.kind == "spawned" and ev.agent in process_of:
+                        queue.spawned(process_of[ev.agent])
+                    elif ev.kind != "schedule" or ev.agent not in process_of:
+                        continue
+                    elif ev.detail == "requested":  # its process is past its start-up
+                        queue.spawned(process_of[ev.agent])
+                    elif ev.detail == "spawn":
+                        queue.want(process_of[ev.agent])
+                    elif ev.detail == "fail" and k == 1:
+                        children.kill(ev.agent)  # a host drops its failing agent itself
+                queue.pump()
+                wall = options.wall_limit
+                due = clock_started is not None and wall is not None and not asked_end
+                if due and time.monotonic() - (clock_started or 0.0) >= (wall or 0.0):
+                    end = m.Control("end", f"wall limit of {wall:g} s")
+                    transport.publish(keys.control_key(world), m.encode(end))
+                    asked_end = True
+                latest = clock.drain()
                 if latest:
                     try:
-                        st = m.decode(latest[-1].payload)
-                        if isinstance(st, m.State):
-                            bar.update(st.time)
-                            sim_t = st.time
+                        tick = m.decode(latest[-1].payload)
+                        if isinstance(tick, m.Clock):
+                            bar.update(tick.time)
+                            sim_t = tick.time
                     except m.MessageError:
                         pass
                 transport.wait(0.2)

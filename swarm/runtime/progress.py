@@ -119,6 +119,14 @@ class Progress:
         self._last_line = now
         print(self.line(now), file=self.stream, flush=True)
 
+    def say(self, text: str) -> None:
+        """Say ``text`` on the stream, above the bar if there is one (shown even when the
+        progress itself is not)."""
+        if self._bar is not None:
+            self._bar.console.print(text)
+        else:
+            print(text, file=self.stream, flush=True)
+
     def line(self, now: float | None = None) -> str:
         """The plain progress line."""
         now = self.clock() if now is None else now

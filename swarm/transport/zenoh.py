@@ -13,7 +13,9 @@ Design (measured facts in the project's Zenoh notes):
   pending replies when the query finishes).
 * Multicast scouting off, gossip off, explicit endpoints; ``transport/link/tx/lease`` 2000 ms so
   that a frozen or cut-off peer's liveliness token disappears in about 2 s.
-* Publishers use congestion control BLOCK: lockstep runs must not lose a command silently.
+* Publishers use congestion control BLOCK: lockstep runs must not lose a command silently;
+  only ``droppable`` samples (states, which the next tick supersedes) use DROP, so that one
+  congested link never stalls the world.
 
 Topologies (``docs/deploy.md``):
 
@@ -237,14 +239,19 @@ class ZenohTransport(Transport):
         self._session = zenoh.open(config)
         self._ring = ring
         self._doorbell = threading.Event()
-        self._publishers: dict[str, Any] = {}
+        self._publishers: dict[tuple[str, bool], Any] = {}
         self._threads: list[threading.Thread] = []
         self._tokens: list[_ZenohToken] = []
+        self._declared: list[Any] = []  # queryables and liveliness subscribers
         self._closed = False
         self._lock = threading.Lock()
 
     # -- pumps
     def _pump(self, handler: Any, push: Any, convert: Any) -> None:
+        """``handler`` is the channel's receiving end (``subscriber.handler``): receiving from it
+        does not borrow the subscriber, so that the subscriber can be undeclared meanwhile
+        (which closes the channel and ends this pump)."""
+
         def run() -> None:
             while True:
                 try:
@@ -262,29 +269,43 @@ class ZenohTransport(Transport):
         self._threads.append(th)
 
     # -- Transport
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
         if self._closed:
             return
-        pub = self._publishers.get(key)
-        if pub is None:
-            pub = self._session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            self._publishers[key] = pub
-        pub.put(payload)
+        self._publisher(key, droppable).put(payload)
 
     def subscribe(self, key_expr: str, capacity: int = 16) -> Subscription:
         sub = Subscription(capacity)
         zs = self._session.declare_subscriber(
             key_expr, zenoh.handlers.RingChannel(max(capacity, self._ring))
         )
-        self._pump(zs, sub.push, lambda s: Received(str(s.key_expr), s.payload.to_bytes()))
+        self._pump(zs.handler, sub.push, lambda s: Received(str(s.key_expr), s.payload.to_bytes()))
+
+        def undeclare() -> None:
+            with contextlib.suppress(zenoh.ZError):
+                zs.undeclare()  # type: ignore[no-untyped-call]
+
+        sub.on_close = undeclare
         return sub
+
+    def _publisher(self, key: str, droppable: bool = False) -> Any:
+        pub = self._publishers.get((key, droppable))
+        if pub is None:
+            cc = zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
+            pub = self._session.declare_publisher(key, congestion_control=cc)
+            self._publishers[(key, droppable)] = pub
+        return pub
+
+    def has_subscribers(self, key: str) -> bool:
+        if self._closed:
+            return False
+        return bool(self._publisher(key).matching_status.matching)
 
     def serve(self, key: str, capacity: int = 1024) -> Queryable:
         q = Queryable(capacity)
         zq = self._session.declare_queryable(key, zenoh.handlers.RingChannel(capacity))
-        self._pump(zq, q.push, _ZenohQuery)
+        self._declared.append(zq)  # dropping the object would undeclare it
+        self._pump(zq.handler, q.push, _ZenohQuery)
         return q
 
     def query(self, key: str, payload: bytes, timeout: float) -> PendingQuery:
@@ -307,8 +328,9 @@ class ZenohTransport(Transport):
         zs = self._session.liveliness().declare_subscriber(
             key_expr, zenoh.handlers.RingChannel(self._ring), history=history
         )
+        self._declared.append(zs)  # dropping the object would undeclare it
         self._pump(
-            zs,
+            zs.handler,
             sub.push,
             lambda s: LivelinessChange(str(s.key_expr), s.kind == zenoh.SampleKind.PUT),
         )

@@ -2,10 +2,11 @@
 
 ========================================  =====================================================
 ``swarm/<w>/state``                       world -> all: :class:`~swarm.wire.messages.State` of
-                                          every body, each tick
-``swarm/<w>/state/<tile>``                reserved: per-region tiles (``State.tile`` names it);
-                                          observers subscribe ``swarm/<w>/state/**``
-                                          (:func:`state_wildcard`), which matches both
+                                          every body, each tick (while anyone subscribes)
+``swarm/<w>/state/<tx>/<ty>``             world -> agents: ``State`` of the bodies in tile
+                                          ``(tx, ty)`` (:mod:`swarm.wire.tiles`), each tick
+``swarm/<w>/state/**``                    everything of the state: the full key and every tile
+``swarm/<w>/clock``                       world -> all: ``Clock`` (tick, time, tile count)
 ``swarm/<w>/cmd/<id>``                    agent -> world: :class:`~swarm.wire.messages.Command`
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
 ``swarm/<w>/map``                         queryable: anything -> ``MapData`` (current version)
@@ -16,7 +17,9 @@
 ``swarm/<w>/paths/<id>``                  world -> observers: the ``Plan`` it accepted, relayed
                                           (agents' samples reach only the world in a peer
                                           topology) and repeated every few seconds
-``swarm/<w>/events``                      world -> all: ``Event``
+``swarm/<w>/events``                      world -> all: ``Event`` (every one, for observers)
+``swarm/<w>/events/<id>``                 world -> agent ``<id>``: the events about it
+``swarm/<w>/run``                         world -> agents: the run's own events (started, ended)
 ``swarm/<w>/control``                     anyone -> world: ``Control`` (end the run)
 ``swarm/<w>/stats``                       queryable: anything -> ``Stats`` (drop counters)
 ``@swarm/<w>/alive/<id>``                 liveliness token of agent ``<id>``
@@ -34,9 +37,11 @@ import re
 __all__ = [
     "DEFAULT_WORLD",
     "NAME_PATTERN",
+    "agent_events_key",
     "alive_key",
     "alive_prefix",
     "check_name",
+    "clock_key",
     "cmd_key",
     "cmd_wildcard",
     "control_key",
@@ -48,8 +53,11 @@ __all__ = [
     "plan_wildcard",
     "relayed_plan_key",
     "relayed_plan_wildcard",
+    "run_events_key",
     "spawn_key",
     "state_key",
+    "state_tile_key",
+    "state_tiles_wildcard",
     "state_wildcard",
     "stats_key",
     "world_alive_key",
@@ -77,10 +85,26 @@ def state_key(world: str) -> str:
     return f"swarm/{world}/state"
 
 
+def state_tile_key(world: str, tx: int, ty: int) -> str:
+    """The state of the bodies in tile ``(tx, ty)`` of world ``world`` (:mod:`swarm.wire.tiles`)."""
+    return f"swarm/{world}/state/{int(tx)}/{int(ty)}"
+
+
+def state_tiles_wildcard(world: str) -> str:
+    """Every state tile of ``world`` (not the full state)."""
+    return f"swarm/{world}/state/*/*"
+
+
 def state_wildcard(world: str) -> str:
-    """Every state message of world ``world``: the full state and any per-region tile (``**``
-    also matches zero chunks). Observers subscribe to this and merge by tick."""
+    """Everything of the state of ``world``: the full-state key and every tile. A receiver tells
+    them apart by :attr:`~swarm.wire.messages.State.tile` (``""`` = full state) and merges the
+    tiles of one tick (:mod:`swarm.wire.tiles`)."""
     return f"swarm/{world}/state/**"
+
+
+def clock_key(world: str) -> str:
+    """The world's :class:`~swarm.wire.messages.Clock`, once per tick."""
+    return f"swarm/{world}/clock"
 
 
 def cmd_key(world: str, agent_id: str) -> str:
@@ -134,8 +158,19 @@ def relayed_plan_wildcard(world: str) -> str:
 
 
 def events_key(world: str) -> str:
-    """World events."""
+    """Every world event (observers, the launcher, agent hosts)."""
     return f"swarm/{world}/events"
+
+
+def agent_events_key(world: str, agent_id: str) -> str:
+    """The events about agent ``agent_id`` (also on :func:`events_key`): what that agent
+    listens to, so that an event is not sent to every agent of a large swarm."""
+    return f"swarm/{world}/events/{agent_id}"
+
+
+def run_events_key(world: str) -> str:
+    """The events of the run itself, ``started`` and ``ended`` (also on :func:`events_key`)."""
+    return f"swarm/{world}/run"
 
 
 def control_key(world: str) -> str:

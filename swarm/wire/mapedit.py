@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.core.edits import MapEdit
+from swarm.wire import fields as f
 
 __all__ = ["DECODERS", "TYPES", "EditReply", "EditRequest", "MapChange"]
 
@@ -89,46 +90,38 @@ class EditReply:
 
 
 def _dec_rects(d: dict[str, Any], key: str, tag: str) -> NDArray[np.float64]:
-    from swarm.wire import messages as m
-
-    raw = m._need(d, key, bytes, tag)
+    raw = f.need(d, key, bytes, tag)
     if len(raw) % 32:
-        raise m.MessageError("field", f"{tag}: field {key!r} of {len(raw)} bytes is not K x 4")
-    return m._array(d, key, tag, len(raw) // 32, 4)
+        raise f.MessageError("field", f"{tag}: field {key!r} of {len(raw)} bytes is not K x 4")
+    return f.float_array(d, key, tag, len(raw) // 32, 4)
 
 
 def _dec_change(d: dict[str, Any], tag: str) -> MapChange:
-    from swarm.wire import messages as m
-
-    version = m._int(d, "version", tag)
+    version = f.integer(d, "version", tag)
     if version < 1:
-        raise m.MessageError("field", f"{tag}: version {version} < 1")
+        raise f.MessageError("field", f"{tag}: version {version} < 1")
     return MapChange(
         version=version,
-        time=m._num(d, "time", tag),
+        time=f.number(d, "time", tag),
         add=_dec_rects(d, "add", tag),
         remove=_dec_rects(d, "remove", tag),
-        full=bool(m._need(d, "full", bool, tag)),
+        full=bool(f.need(d, "full", bool, tag)),
     )
 
 
 def _dec_edit(d: dict[str, Any], tag: str) -> EditRequest:
-    from swarm.wire import messages as m
-
     return EditRequest(
         add=_dec_rects(d, "add", tag),
         remove=_dec_rects(d, "remove", tag),
-        origin=m._str(d, "origin", tag, ""),
+        origin=f.text(d, "origin", tag, ""),
     )
 
 
 def _dec_edited(d: dict[str, Any], tag: str) -> EditReply:
-    from swarm.wire import messages as m
-
     return EditReply(
-        accepted=bool(m._need(d, "accepted", bool, tag)),
-        version=m._int(d, "version", tag),
-        reason=m._str(d, "reason", tag, ""),
+        accepted=bool(f.need(d, "accepted", bool, tag)),
+        version=f.integer(d, "version", tag),
+        reason=f.text(d, "reason", tag, ""),
     )
 
 

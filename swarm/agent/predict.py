@@ -1,0 +1,46 @@
+"""Where the agent's own body is now: its last measured state carried forward through the
+commands it has sent since (the world's actuator model), for data that arrives late."""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["predict_own"]
+
+
+def predict_own(
+    position: NDArray[np.float64],
+    velocity: NDArray[np.float64],
+    t0: float,
+    t1: float,
+    commands: list[tuple[float, NDArray[np.float64]]],
+    max_accel: float,
+    step: float = 0.01,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where a body measured at ``position`` / ``velocity`` [m, m/s, world frame] at simulated
+    time ``t0`` [s] is at ``t1``, given the ``commands`` it was sent (``(time [s], velocity
+    (2,))``, oldest first): its velocity moves toward the command in force with at most
+    ``max_accel`` [m/s^2] (the world's actuator model), integrated with ``step`` [s]."""
+    p = np.array(position, dtype=np.float64)
+    v = np.array(velocity, dtype=np.float64)
+    if not t1 > t0:
+        return p, v
+    times = [c[0] for c in commands]
+    t = t0
+    while t < t1 - 1e-12:
+        h = min(step, t1 - t)
+        k = bisect.bisect_right(times, t + 1e-12) - 1
+        if k >= 0:
+            dv = commands[k][1] - v
+            n = float(np.hypot(dv[0], dv[1]))
+            lim = max_accel * h
+            v_new = v + (dv if n <= lim else dv * (lim / n))
+        else:
+            v_new = v
+        p = p + 0.5 * (v + v_new) * h
+        v = v_new
+        t += h
+    return p, v
