@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +56,31 @@ def _summary(record: RunRecord) -> str:
     if not record.complete:
         text += f" · INCOMPLETE: {record.incomplete_reason}"
     return text
+
+
+def _edits(extra: Mapping[str, Any], grid: OccupancyGrid | None) -> list[list[Any]]:
+    """The map changes of the run as ``[t, added boxes, removed boxes]`` [s, m], each box the
+    cells it changed (``swarm.core.edits.edit_cells``), for the page to draw from ``t`` on."""
+    from swarm.core.edits import edit_cells
+
+    out: list[list[Any]] = []
+    changes = extra.get("map_changes")
+    if grid is None or not isinstance(changes, list):
+        return out
+    res, (ox, oy) = grid.resolution, grid.origin
+
+    def boxes(rects: Any) -> list[list[float]]:
+        got = []
+        for r in rects or []:
+            ix0, iy0, ix1, iy1 = edit_cells(grid, tuple(float(v) for v in r))  # type: ignore[arg-type]
+            got.append([round(ox + ix0 * res, 3), round(oy + iy0 * res, 3),
+                        round(ox + ix1 * res, 3), round(oy + iy1 * res, 3)])  # fmt: skip
+        return got
+
+    for c in changes:
+        if isinstance(c, Mapping) and not c.get("full"):
+            out.append([round(float(c["time"]), 3), boxes(c.get("add")), boxes(c.get("remove"))])
+    return out
 
 
 def replay_data(
@@ -146,6 +172,7 @@ def replay_data(
         "scale": _SCALE,
         "agents": agents,
         "contacts": contacts,
+        "edits": _edits(extra, grid),
         "autoplay": True,
         "speed": 1,
     }

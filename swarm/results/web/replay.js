@@ -71,7 +71,8 @@
     for (const [tc, x, y] of D.contacts) {
       if (tc <= time + 1e-9) contacts.push({ x, y, age: time - tc });
     }
-    return { agents: out, paths, contacts, labels: agents.length <= 40, counts };
+    const edits = (D.edits || []).filter((e) => e[0] <= time + 1e-9);
+    return { agents: out, paths, contacts, edits, labels: agents.length <= 40, counts };
   }
 
   function render() {

@@ -94,6 +94,15 @@ const SwarmView = (() => {
         c.imageSmoothingEnabled = false;
         c.drawImage(m.img, this.X(m.x0), this.Y(m.y0 + m.h), m.w * s, m.h * s);
       }
+      // map changes so far ([t, added boxes, removed boxes]): removals white, additions dark
+      for (const [, added, removed] of scene.edits || []) {
+        for (const [list, colour] of [[removed, "#ffffff"], [added, "#343a40"]]) {
+          c.fillStyle = colour;
+          for (const [x0, y0, x1, y1] of list) {
+            c.fillRect(this.X(x0), this.Y(y1), (x1 - x0) * s, (y1 - y0) * s);
+          }
+        }
+      }
       // planned paths, dashed, and goals
       c.lineWidth = Math.max(1, 1.2 * dpr);
       c.setLineDash([5 * dpr, 4 * dpr]);
