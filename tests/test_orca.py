@@ -64,3 +64,23 @@ def test_command_respects_the_speed_limit_and_stops_at_the_goal() -> None:
 class _Path:
     def __init__(self, pts: list[list[float]]) -> None:
         self.waypoints = np.array(pts, dtype=float)
+
+
+def test_neighbours_that_left_are_forgotten() -> None:
+    # pyrvo's clear_agents leaves RVO2's k-d tree pointing at the deleted agents (it only
+    # appends agents beyond the count it has seen), so a tick with fewer neighbours than the
+    # one before read freed memory: ghost neighbours, and runs that differ from one execution
+    # to the next. After a crowded tick, the command with one neighbour must be the command a
+    # fresh controller gives for the same input.
+    path = _Path([[2, 5], [22, 5]])
+    me = AgentState("a", np.array([5.0, 5.0]), np.array([1.0, 0.0]), 0.3, 1.0, np.array([22, 5]))
+    ang = np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)
+    ring = np.column_stack([5.0 + 0.9 * np.cos(ang), 5.0 + 0.9 * np.sin(ang)])
+    crowd = Neighbours(tuple(f"p{k}" for k in range(8)), ring, -0.5 * (ring - [5.0, 5.0]),
+                       np.full(8, 0.3), np.zeros(8))  # fmt: skip
+    alone = Neighbours(("e",), np.array([[7.0, 5.3]]), np.array([[-1.0, 0.0]]), [0.3], [0.0])
+    for _ in range(3):
+        used = make_controller("orca", path=path, grid=OPEN, params={"nudge": 0.0})
+        used.command(me, crowd, 0.0)
+        fresh = make_controller("orca", path=path, grid=OPEN, params={"nudge": 0.0})
+        np.testing.assert_array_equal(used.command(me, alone, 0.05), fresh.command(me, alone, 0.05))

@@ -26,11 +26,12 @@ from __future__ import annotations
 
 import math
 import zlib
-from typing import ClassVar
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import numpy as np
 import pyrvo
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from swarm.control.neighbours import select_neighbours
 from swarm.control.params import FlowParams, OrcaParams
@@ -39,7 +40,14 @@ from swarm.control.static_field import FlowField
 from swarm.core.grid import OccupancyGrid
 from swarm.core.obstacles import border, rectangles
 
-__all__ = ["OrcaController", "obstacle_polygons"]
+__all__ = [
+    "AgentPool",
+    "OrcaController",
+    "PathCarrot",
+    "obstacle_polygons",
+    "preferred_velocity",
+    "rvo_simulator",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -52,6 +60,155 @@ def obstacle_polygons(grid: OccupancyGrid) -> list[FloatArray]:
         np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
         for x0, y0, x1, y1 in boxes.tolist()
     ]
+
+
+def rvo_simulator(grid: OccupancyGrid, time_step: float) -> Any:
+    """An empty RVO2 simulator holding the map's obstacles (:func:`obstacle_polygons`)."""
+    sim = pyrvo.RVOSimulator()
+    sim.set_time_step(time_step)
+    for poly in obstacle_polygons(grid):
+        sim.add_obstacle([(float(x), float(y)) for x, y in poly])
+    sim.process_obstacles()
+    return sim
+
+
+class PathCarrot:
+    """The point on a planned path that ORCA's preferred velocity aims at.
+
+    The farthest of the points ``lookahead`` m, 2/3, 1/3 of that ahead of the agent's foot
+    point on its path (arc length; the segment tracked as ``dipole-flow`` does: the current or
+    the next, never backwards) that ``visible(here, there, radius)`` confirms, else the point
+    ``lookahead / 6`` ahead; within ``slow_radius`` of the goal, the goal.
+    """
+
+    def __init__(self, waypoints: ArrayLike, lookahead: float, slow_radius: float) -> None:
+        self.flow = FlowField(np.asarray(waypoints, dtype=np.float64), 1.0, 1.0)
+        self._cum = np.concatenate([[0.0], np.cumsum(self.flow.lengths)])
+        self.lookahead = float(lookahead)
+        self.slow_radius = float(slow_radius)
+        self.progress = 0
+
+    def at(self, s: float) -> FloatArray:
+        """The path point at arc length ``s`` [m] (clamped to the path)."""
+        f = self.flow
+        s = min(max(s, 0.0), float(self._cum[-1]))
+        i = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, f.n_segments - 1))
+        out: FloatArray = f.starts[i] + (s - self._cum[i]) * f.directions[i]
+        return out
+
+    def point(
+        self,
+        position: FloatArray,
+        goal: FloatArray,
+        radius: float,
+        visible: Callable[[tuple[float, float], tuple[float, float], float], bool],
+    ) -> FloatArray:
+        """The carrot (2,) [m] for an agent at ``position`` going to ``goal``."""
+        if float(np.hypot(*(goal - position))) < self.slow_radius:
+            return np.asarray(goal, dtype=np.float64)
+        f = self.flow
+        i, _ = f.nearest_segment(position, progress=self.progress, horizon=2)
+        self.progress = int(i[0])
+        k = self.progress
+        t = float(np.dot(position - f.starts[k], f.directions[k]))
+        s0 = float(self._cum[k] + min(max(t, 0.0), f.lengths[k]))
+        here = (float(position[0]), float(position[1]))
+        for frac in (1.0, 2.0 / 3.0, 1.0 / 3.0):
+            q = self.at(s0 + frac * self.lookahead)
+            if visible(here, (float(q[0]), float(q[1])), radius):
+                return q
+        return self.at(s0 + self.lookahead / 6.0)
+
+
+def preferred_velocity(
+    position: FloatArray,
+    carrot: FloatArray,
+    distance_to_goal: float,
+    max_speed: float,
+    params: OrcaParams,
+    rng: np.random.Generator | None,
+) -> FloatArray:
+    """ORCA's preferred velocity (2,) [m/s]: toward ``carrot`` at ``min(v_max, sqrt(2
+    goal_accel d_goal))``, plus a nudge of uniform direction and a radius uniform in ``[0,
+    nudge]`` drawn from ``rng`` (none when ``nudge`` is 0)."""
+    to = carrot - position
+    dist = float(np.hypot(to[0], to[1]))
+    speed = min(max_speed, math.sqrt(2.0 * params.goal_accel * distance_to_goal))
+    v = to / dist * speed if dist > 1e-9 else np.zeros(2)
+    if params.nudge > 0 and rng is not None:
+        ang = rng.uniform(0.0, 2.0 * math.pi)
+        mag = params.nudge * rng.uniform()
+        v = v + mag * np.array([math.cos(ang), math.sin(ang)])
+    out: FloatArray = v
+    return out
+
+
+class AgentPool:
+    """The agents of a private RVO2 simulator, reused every tick.
+
+    pyrvo's ``clear_agents`` deletes the agents but RVO2's k-d tree keeps pointers to them and
+    only appends agents beyond the count it has seen (``KdTree::buildAgentTree``), so the next
+    ``do_step`` reads freed memory (a use-after-free: ghost neighbours, and runs that differ
+    from one execution to the next). The pool never deletes an agent: it adds agents when more
+    are needed and parks the unused ones far apart and far away, beyond every neighbour range.
+    """
+
+    PARK = 1.0e5
+    """[m] the parked agents' coordinate; they sit ``PARK_STEP`` apart."""
+    PARK_STEP = 100.0
+
+    def __init__(self, sim: Any, params: OrcaParams) -> None:
+        self.sim = sim
+        self.params = params
+        self.size = 0
+        self.used = 0
+
+    def ensure(self, n: int) -> None:
+        """At least ``n`` agents in the simulator."""
+        p = self.params
+        while self.size < n:
+            self.sim.add_agent(
+                self._parked(self.size),
+                p.neighbor_dist,
+                int(p.max_neighbors),
+                p.time_horizon,
+                p.time_horizon_obst,
+                0.1,
+                0.0,
+                (0.0, 0.0),
+            )
+            self.size += 1
+
+    def _parked(self, k: int) -> tuple[float, float]:
+        return (self.PARK + self.PARK_STEP * k, self.PARK)
+
+    def put(
+        self,
+        k: int,
+        position: ArrayLike,
+        velocity: ArrayLike,
+        radius: float,
+        max_speed: float,
+        pref: ArrayLike,
+    ) -> None:
+        """Agent ``k`` at ``position`` [m] with ``velocity`` and preferred velocity ``pref``
+        [m/s], ``radius`` [m] and ``max_speed`` [m/s]."""
+        sim = self.sim
+        pos, vel, pv = np.asarray(position), np.asarray(velocity), np.asarray(pref)
+        sim.set_agent_position(k, (float(pos[0]), float(pos[1])))
+        sim.set_agent_velocity(k, (float(vel[0]), float(vel[1])))
+        sim.set_agent_pref_velocity(k, (float(pv[0]), float(pv[1])))
+        sim.set_agent_radius(k, float(radius))
+        sim.set_agent_max_speed(k, float(max_speed))
+
+    def park_from(self, n: int) -> None:
+        """Park agents ``n, n+1, ...`` that were in use."""
+        for k in range(n, self.used):
+            self.sim.set_agent_position(k, self._parked(k))
+            self.sim.set_agent_velocity(k, (0.0, 0.0))
+            self.sim.set_agent_pref_velocity(k, (0.0, 0.0))
+            self.sim.set_agent_max_speed(k, 0.0)
+        self.used = n
 
 
 class OrcaController:
@@ -69,17 +226,15 @@ class OrcaController:
         self.params: OrcaParams = p
         self.path = path
         self.grid = grid
-        self.flow = FlowField(np.asarray(path.waypoints, dtype=np.float64), 1.0, 1.0)
-        f = self.flow
-        self._cum = np.concatenate([[0.0], np.cumsum(f.lengths)])
-        self.progress = 0
+        self._carrot = PathCarrot(path.waypoints, p.lookahead, p.slow_radius)
         self._rng: np.random.Generator | None = None
-        sim = pyrvo.RVOSimulator()
-        sim.set_time_step(p.time_step)
-        for poly in obstacle_polygons(grid):
-            sim.add_obstacle([(float(x), float(y)) for x, y in poly])
-        sim.process_obstacles()
-        self._sim = sim
+        self._sim = rvo_simulator(grid, p.time_step)
+        self._pool = AgentPool(self._sim, p)
+
+    @property
+    def progress(self) -> int:
+        """Index of the path segment the carrot is tracked on."""
+        return self._carrot.progress
 
     @property
     def neighbour_radius(self) -> float:
@@ -90,85 +245,42 @@ class OrcaController:
         """``|goal - p| <= goal_tolerance``."""
         return me.distance_to_goal <= self.params.goal_tolerance
 
-    def _point_at(self, s: float) -> FloatArray:
-        """The path point at arc length ``s`` [m] (clamped to the path)."""
-        f = self.flow
-        s = min(max(s, 0.0), float(self._cum[-1]))
-        i = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, f.n_segments - 1))
-        out: FloatArray = f.starts[i] + (s - self._cum[i]) * f.directions[i]
-        return out
-
     def carrot(self, me: AgentState) -> FloatArray:
-        """The point (2,) [m] the preferred velocity aims at."""
-        p = self.params
-        if me.distance_to_goal < p.slow_radius:
-            return me.goal
-        f = self.flow
-        i, _ = f.nearest_segment(me.position, progress=self.progress, horizon=2)
-        self.progress = int(i[0])
-        k = self.progress
-        t = float(np.dot(me.position - f.starts[k], f.directions[k]))
-        s0 = float(self._cum[k] + min(max(t, 0.0), f.lengths[k]))
-        here = (float(me.position[0]), float(me.position[1]))
-        for frac in (1.0, 2.0 / 3.0, 1.0 / 3.0):
-            q = self._point_at(s0 + frac * p.lookahead)
-            if self._sim.query_visibility(here, (float(q[0]), float(q[1])), me.radius):
-                return q
-        return self._point_at(s0 + p.lookahead / 6.0)
+        """The point (2,) [m] the preferred velocity aims at (:class:`PathCarrot`)."""
+        return self._carrot.point(me.position, me.goal, me.radius, self._sim.query_visibility)
 
     def preferred_velocity(self, me: AgentState) -> FloatArray:
         """Toward the carrot at ``min(v_max, sqrt(2 goal_accel d_goal))`` plus the nudge."""
         p = self.params
-        to = self.carrot(me) - me.position
-        dist = float(np.hypot(to[0], to[1]))
-        speed = min(me.max_speed, math.sqrt(2.0 * p.goal_accel * me.distance_to_goal))
-        v = to / dist * speed if dist > 1e-9 else np.zeros(2)
-        if p.nudge > 0:
-            if self._rng is None:
-                self._rng = np.random.default_rng([int(p.seed), zlib.crc32(me.id.encode())])
-            ang = self._rng.uniform(0.0, 2.0 * math.pi)
-            mag = p.nudge * self._rng.uniform()
-            v = v + mag * np.array([math.cos(ang), math.sin(ang)])
-        out: FloatArray = v
-        return out
+        if p.nudge > 0 and self._rng is None:
+            self._rng = np.random.default_rng([int(p.seed), zlib.crc32(me.id.encode())])
+        return preferred_velocity(
+            me.position, self.carrot(me), me.distance_to_goal, me.max_speed, p, self._rng
+        )
+
+    def _load_sim(self, me: AgentState, peers: Neighbours) -> None:
+        """The private simulator holds ``me`` (agent 0, preferred velocity set) and its
+        neighbours as received (radii + ``radius_margin``; preferred velocity = velocity); the
+        pool's other agents are parked far apart (:class:`AgentPool`)."""
+        p = self.params
+        margin = p.radius_margin
+        near = select_neighbours(me, peers, p.neighbor_dist, extrapolate=False)
+        pool = self._pool
+        pool.ensure(1 + len(near))
+        pool.put(0, me.position, me.velocity, me.radius + margin, me.max_speed,
+                 self.preferred_velocity(me))  # fmt: skip
+        for k in range(len(near)):
+            vel = near.velocities[k]
+            pool.put(k + 1, near.positions[k], vel, float(near.radii[k]) + margin,
+                     max(float(np.hypot(vel[0], vel[1])), 1e-3), vel)  # fmt: skip
+        pool.park_from(1 + len(near))
 
     def command(self, me: AgentState, peers: Neighbours, t: float) -> FloatArray:
         """Velocity command (2,) [m/s, world frame]: agent 0's velocity after one RVO2 step."""
         if self.arrived(me):
             return np.zeros(2)
-        p = self.params
+        self._load_sim(me, peers)
         sim = self._sim
-        sim.clear_agents()
-        margin = p.radius_margin
-        vmax = me.max_speed
-        nb = int(p.max_neighbors)
-        sim.add_agent(
-            (float(me.position[0]), float(me.position[1])),
-            p.neighbor_dist,
-            nb,
-            p.time_horizon,
-            p.time_horizon_obst,
-            me.radius + margin,
-            vmax,
-            (float(me.velocity[0]), float(me.velocity[1])),
-        )
-        pref = self.preferred_velocity(me)
-        sim.set_agent_pref_velocity(0, (float(pref[0]), float(pref[1])))
-        near = select_neighbours(me, peers, p.neighbor_dist, extrapolate=False)
-        for k in range(len(near)):
-            pos = near.positions[k]
-            vel = near.velocities[k]
-            j = sim.add_agent(
-                (float(pos[0]), float(pos[1])),
-                p.neighbor_dist,
-                nb,
-                p.time_horizon,
-                p.time_horizon_obst,
-                float(near.radii[k]) + margin,
-                max(float(np.hypot(vel[0], vel[1])), 1e-3),
-                (float(vel[0]), float(vel[1])),
-            )
-            sim.set_agent_pref_velocity(j, (float(vel[0]), float(vel[1])))
         sim.do_step()
         v = sim.get_agent_velocity(0)
         out = np.array([v.x, v.y], dtype=np.float64)
