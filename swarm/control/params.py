@@ -17,6 +17,7 @@ __all__ = [
     "DipoleFlowParams",
     "DipoleParams",
     "FlowParams",
+    "OrcaAccelParams",
     "OrcaParams",
     "non_negative",
     "positive",
@@ -222,6 +223,8 @@ class OrcaParams(FlowParams):
         radius_margin: added to every radius [m] (a safety margin).
         nudge: largest random perturbation of the preferred velocity [m/s] (0 = none).
         seed: seeds the nudge (with a hash of the agent's id).
+        shortcut: aim at the farthest visible waypoint ahead (the goal, in the open) before the
+            carrot ``lookahead`` along the path.
         lookahead: carrot distance along the path [m].
         goal_accel: deceleration [m/s^2] of the goal braking.
         time_step: RVO2 ``timeStep`` [s] (the control period).
@@ -234,6 +237,7 @@ class OrcaParams(FlowParams):
     radius_margin: float = 0.05
     nudge: float = 0.2
     seed: float = 0
+    shortcut: bool = True
     lookahead: float = 1.5
     goal_accel: float = 1.5
     time_step: float = 0.05
@@ -251,3 +255,24 @@ class OrcaParams(FlowParams):
             "time_step",
         )
         non_negative(self, "radius_margin", "nudge", "seed")
+
+
+@dataclass(frozen=True)
+class OrcaAccelParams(OrcaParams):
+    """Parameters of ``"orca-accel"`` (those of :class:`OrcaParams` plus two).
+
+    Attributes:
+        tracking_error: ``epsilon`` [m], the largest lag behind the holonomic trajectory
+            allowed (NH-ORCA): every disc grows by it, and the command stays within
+            ``sqrt(2 max_accel epsilon)`` of the current velocity.
+        max_accel: the actuator's acceleration bound [m/s^2] (the world's).
+        radius_margin: added to every radius on top of ``tracking_error`` [m] (0 here).
+    """
+
+    tracking_error: float = 0.05
+    max_accel: float = 3.0
+    radius_margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive(self, "tracking_error", "max_accel")

@@ -12,6 +12,8 @@ velocity command (2,) [m/s, world frame]:
 * ``"dipole-flow"`` (the default) -- ``controllers/dipole_flow.py``: the literal method plus
   switchable dependable extensions.
 * ``"orca"`` -- ``controllers/orca.py``: the ORCA baseline (RVO2 via pyrvo, the ``orca`` extra).
+* ``"orca-accel"`` -- ``controllers/orca_accel.py``: the fair ORCA under the World's acceleration
+  bound (NH-ORCA's tracking-error discs and trackable velocities; pyrvo).
 """
 
 from __future__ import annotations
@@ -22,7 +24,13 @@ from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any, Protocol
 
-from swarm.control.params import DipoleFlowParams, DipoleParams, FlowParams, OrcaParams
+from swarm.control.params import (
+    DipoleFlowParams,
+    DipoleParams,
+    FlowParams,
+    OrcaAccelParams,
+    OrcaParams,
+)
 from swarm.control.state import Controller, PathLike
 from swarm.core.errors import InputError
 from swarm.core.grid import OccupancyGrid
@@ -54,12 +62,14 @@ _ENTRY_POINTS: dict[str, str] = {
     "dipole-flow-paper": "swarm.control.controllers.dipole_paper:PaperDipoleFlowController",
     "dipole-flow": "swarm.control.controllers.dipole_flow:DipoleFlowController",
     "orca": "swarm.control.controllers.orca:OrcaController",
+    "orca-accel": "swarm.control.controllers.orca_accel:OrcaAccelController",
 }
 _PARAMS: dict[str, type[FlowParams]] = {
     "flow": FlowParams,
     "dipole-flow-paper": DipoleParams,
     "dipole-flow": DipoleFlowParams,
     "orca": OrcaParams,
+    "orca-accel": OrcaAccelParams,
 }
 """Each controller's parameter type, so that parameters are checked without importing the
 controller (its numba kernels or pyrvo)."""

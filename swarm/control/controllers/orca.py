@@ -7,7 +7,9 @@ velocities, radii + ``radius_margin``). One ``doStep`` of that simulator gives t
 velocity, which is the command; the neighbours' own results are discarded. Everyone doing the
 same is ORCA's reciprocal, decentralised scheme.
 
-Preferred velocity: toward a carrot on the agent's Theta* path -- the farthest of the points
+Preferred velocity: toward the farthest waypoint ahead that RVO2 sees from the agent (the goal
+first: in the open the goal itself, as RVO2's own examples aim; ``shortcut``), else toward a
+carrot on the agent's Theta* path -- the farthest of the points
 ``lookahead`` m, 2/3, 1/3 and 1/6 of that ahead of its foot point (arc length, progress tracked
 as ``dipole-flow`` does) that RVO2 sees from the agent (``queryVisibility`` with the agent's
 radius); within ``slow_radius`` straight to the goal. Speed ``min(v_max, sqrt(2 goal_accel
@@ -75,17 +77,24 @@ def rvo_simulator(grid: OccupancyGrid, time_step: float) -> Any:
 class PathCarrot:
     """The point on a planned path that ORCA's preferred velocity aims at.
 
-    The farthest of the points ``lookahead`` m, 2/3, 1/3 of that ahead of the agent's foot
-    point on its path (arc length; the segment tracked as ``dipole-flow`` does: the current or
-    the next, never backwards) that ``visible(here, there, radius)`` confirms, else the point
-    ``lookahead / 6`` ahead; within ``slow_radius`` of the goal, the goal.
+    With ``shortcut``: the farthest waypoint ahead (the goal first, then back to the end of the
+    current segment) that ``visible(here, there, radius)`` confirms -- in the open, the goal
+    itself, as RVO2's examples aim; otherwise (or when none is visible) the farthest of the
+    points ``lookahead`` m, 2/3, 1/3 of that ahead of the agent's foot point on its path (arc
+    length; the segment tracked as ``dipole-flow`` does: the current or the next, never
+    backwards) that ``visible`` confirms, else the point ``lookahead / 6`` ahead. Within
+    ``slow_radius`` of the goal, the goal.
     """
 
-    def __init__(self, waypoints: ArrayLike, lookahead: float, slow_radius: float) -> None:
+    def __init__(
+        self, waypoints: ArrayLike, lookahead: float, slow_radius: float, shortcut: bool = True
+    ) -> None:
         self.flow = FlowField(np.asarray(waypoints, dtype=np.float64), 1.0, 1.0)
         self._cum = np.concatenate([[0.0], np.cumsum(self.flow.lengths)])
+        self.waypoints = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
         self.lookahead = float(lookahead)
         self.slow_radius = float(slow_radius)
+        self.shortcut = bool(shortcut)
         self.progress = 0
 
     def at(self, s: float) -> FloatArray:
@@ -113,6 +122,10 @@ class PathCarrot:
         t = float(np.dot(position - f.starts[k], f.directions[k]))
         s0 = float(self._cum[k] + min(max(t, 0.0), f.lengths[k]))
         here = (float(position[0]), float(position[1]))
+        if self.shortcut:
+            for q in self.waypoints[:k:-1]:  # the goal first, down to the end of segment k
+                if visible(here, (float(q[0]), float(q[1])), radius):
+                    return np.array(q, dtype=np.float64)
         for frac in (1.0, 2.0 / 3.0, 1.0 / 3.0):
             q = self.at(s0 + frac * self.lookahead)
             if visible(here, (float(q[0]), float(q[1])), radius):
@@ -226,15 +239,21 @@ class OrcaController:
         self.params: OrcaParams = p
         self.path = path
         self.grid = grid
-        self._carrot = PathCarrot(path.waypoints, p.lookahead, p.slow_radius)
+        self._carrot = PathCarrot(path.waypoints, p.lookahead, p.slow_radius, p.shortcut)
         self._rng: np.random.Generator | None = None
         self._sim = rvo_simulator(grid, p.time_step)
         self._pool = AgentPool(self._sim, p)
+        self._pref = np.zeros(2)
 
     @property
     def progress(self) -> int:
         """Index of the path segment the carrot is tracked on."""
         return self._carrot.progress
+
+    @property
+    def margin(self) -> float:
+        """[m] added to every radius in the private simulator: ``radius_margin``."""
+        return self.params.radius_margin
 
     @property
     def neighbour_radius(self) -> float:
@@ -263,12 +282,12 @@ class OrcaController:
         neighbours as received (radii + ``radius_margin``; preferred velocity = velocity); the
         pool's other agents are parked far apart (:class:`AgentPool`)."""
         p = self.params
-        margin = p.radius_margin
+        margin = self.margin
         near = select_neighbours(me, peers, p.neighbor_dist, extrapolate=False)
         pool = self._pool
         pool.ensure(1 + len(near))
-        pool.put(0, me.position, me.velocity, me.radius + margin, me.max_speed,
-                 self.preferred_velocity(me))  # fmt: skip
+        self._pref = self.preferred_velocity(me)
+        pool.put(0, me.position, me.velocity, me.radius + margin, me.max_speed, self._pref)
         for k in range(len(near)):
             vel = near.velocities[k]
             pool.put(k + 1, near.positions[k], vel, float(near.radii[k]) + margin,
