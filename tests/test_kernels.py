@@ -12,7 +12,12 @@ import numpy as np
 import pytest
 
 from swarm.control.dipole_field import extended_pair_forces
-from swarm.control.fields_numba import flow_at, obstacle_repulsion_at, pair_force_sum
+from swarm.control.fields_numba import (
+    flow_at,
+    obstacle_repulsion_at,
+    pair_force_sum,
+    segment_free,
+)
 from swarm.control.neighbours import near_arrays
 from swarm.control.params import DipoleFlowParams
 from swarm.control.safety import filter_velocity, half_plane_qp, obstacle_constraints
@@ -22,7 +27,7 @@ from swarm.control.safety_numba import (
     obstacle_constraints_kernel,
 )
 from swarm.control.state import AgentState, Neighbours
-from swarm.control.static_field import FlowField, ObstacleField
+from swarm.control.static_field import FlowField, ObstacleField, segment_is_free
 from swarm.core.grid import OccupancyGrid
 
 
@@ -119,14 +124,16 @@ def test_compiled_safety_filter_equals_numpy(seed: int) -> None:
         v_des = rng.uniform(-1.5, 1.5, 2)
         v0 = rng.uniform(-1, 1, 2)
         window = float(rng.choice([0.0, 0.15]))
+        stopping = bool(rng.integers(0, 2))
         ref = filter_velocity(
             v_des, p, 0.3, 1.2, peer_positions=pp, peer_radii=pr, peer_periods=pt,
             obstacle_gaps=d_ref - 0.3, obstacle_normals=n_ref, obstacle_period=0.05,
             accel=2.5, margin=0.04, obstacle_margin=0.03, velocity=v0, window=window or None,
+            stopping=stopping,
         )  # fmt: skip
         fast = filter_velocity_kernel(
             v_des[0], v_des[1], p[0], p[1], 0.3, 1.2, pp, pr, pt, d - 0.3, n, 0.05,
-            2.5, 0.04, 0.03, 3.0, v0[0], v0[1], window,
+            2.5, 0.04, 0.03, 3.0, v0[0], v0[1], window, stopping,
         )  # fmt: skip
         np.testing.assert_allclose(fast, ref, atol=1e-9)
 
@@ -164,3 +171,36 @@ def test_compiled_half_plane_qp_equals_numpy(seed: int) -> None:
         ref = half_plane_qp(v, n, b, hard)
         fast = half_plane_qp_kernel(v[0], v[1], n, b, hard)
         np.testing.assert_allclose(fast, ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_line_of_sight_equals_numpy_and_dense_sampling(seed: int) -> None:
+    grid = _clutter(seed)
+    occ = np.ascontiguousarray(grid.occupied, dtype=np.bool_)
+    ox, oy = grid.origin
+    rng = np.random.default_rng(seed)
+    lo = np.array([ox - 0.3, oy - 0.3])
+    hi = np.array([ox + 12.3, oy + 8.3])
+    blocked = 0
+    for _ in range(150):
+        a, b = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        if rng.uniform() < 0.2:  # axis-parallel segments, on cell borders too
+            b[1] = a[1] = oy + 0.2 * rng.integers(0, 40)
+        ref = segment_is_free(grid, a, b)
+        fast = segment_free(occ, ox, oy, grid.resolution, a[0], a[1], b[0], b[1])
+        assert fast == ref
+        # ground truth: points along the segment, any in the open interior of a blocked cell
+        pts = a + np.linspace(0.0, 1.0, 4001)[:, None] * (b - a)
+        q = (pts - [ox, oy]) / grid.resolution
+        inside = np.all((q >= 0) & (q <= [60, 40]), axis=1)
+        if not inside.all():
+            assert not ref
+            continue
+        frac = q - np.floor(q)
+        interior = np.all((frac > 1e-3) & (frac < 1 - 1e-3), axis=1)
+        cells = np.minimum(np.floor(q).astype(int), [59, 39])
+        hit = interior & occ[cells[:, 1], cells[:, 0]]
+        if hit.any():
+            assert not ref
+            blocked += 1
+    assert blocked > 10

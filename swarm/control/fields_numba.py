@@ -15,6 +15,7 @@ kernel                         numpy reference
 :func:`obstacle_repulsion_at`  :class:`ObstacleField` at one point
 :func:`flow_at`                :meth:`FlowField.__call__` with ``progress, horizon``
 :func:`pair_force_sum`         :func:`extended_pair_forces` summed over the peers
+:func:`segment_free`           :func:`segment_is_free` (line of sight on a grid)
 =============================  ===================================================
 """
 
@@ -22,12 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 from swarm.control.static_field import EPS as _EPS
 from swarm.control.static_field import TIE as _TIE
 from swarm.control.static_field import FloatArray
 
-__all__ = ["bilinear", "flow_at", "obstacle_repulsion_at", "pair_force_sum"]
+__all__ = ["bilinear", "flow_at", "obstacle_repulsion_at", "pair_force_sum", "segment_free"]
 
 
 @njit(cache=True, nogil=True)
@@ -213,3 +215,59 @@ def pair_force_sum(
         out[0] += fx
         out[1] += fy
     return out
+
+
+@njit(cache=True, nogil=True)
+def segment_free(
+    occupied: NDArray[np.bool_],
+    ox: float,
+    oy: float,
+    res: float,
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+) -> bool:
+    """:func:`~swarm.control.static_field.segment_is_free` for the grid ``occupied`` (H, W)
+    with origin ``(ox, oy)`` [m] and ``res`` [m/cell]: the segment ``(ax, ay)``-``(bx, by)``
+    [m]. Sweeps the cell columns the segment crosses and, in each, the rows of its y range
+    (the cells whose closed squares it meets), clipping each blocked one as the reference
+    does: linear in the segment's length, not in its bounding box."""
+    h = occupied.shape[0]
+    w = occupied.shape[1]
+    qax, qay = (ax - ox) / res, (ay - oy) / res
+    qbx, qby = (bx - ox) / res, (by - oy) / res
+    for q, n in ((qax, w), (qay, h), (qbx, w), (qby, h)):
+        if not (0.0 <= q <= n):
+            return False
+    dx, dy = qbx - qax, qby - qay
+    c_lo = max(int(np.floor(min(qax, qbx))) - 1, 0)
+    c_hi = min(int(np.floor(max(qax, qbx))) + 1, w - 1)
+    for ix in range(c_lo, c_hi + 1):
+        # the segment's y range over the column [ix, ix + 1] (+ a cell of slack)
+        if abs(dx) < _EPS:
+            ya, yb = qay, qby
+        else:
+            t0 = min(max((ix - qax) / dx, 0.0), 1.0)
+            t1 = min(max((ix + 1 - qax) / dx, 0.0), 1.0)
+            ya, yb = qay + t0 * dy, qay + t1 * dy
+        r_lo = max(int(np.floor(min(ya, yb))) - 1, 0)
+        r_hi = min(int(np.floor(max(ya, yb))) + 1, h - 1)
+        for iy in range(r_lo, r_hi + 1):
+            if not occupied[iy, ix]:
+                continue
+            x0, y0 = ix + _TIE, iy + _TIE
+            x1, y1 = ix + 1 - _TIE, iy + 1 - _TIE
+            t_in, t_out = 0.0, 1.0
+            inside = True
+            for qa, d, c0, c1 in ((qax, dx, x0, x1), (qay, dy, y0, y1)):
+                if abs(d) < _EPS:
+                    if not (c0 < qa < c1):
+                        inside = False
+                    continue
+                ta, tb = (c0 - qa) / d, (c1 - qa) / d
+                t_in = max(t_in, min(ta, tb))
+                t_out = min(t_out, max(ta, tb))
+            if inside and t_in < t_out:
+                return False
+    return True

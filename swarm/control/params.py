@@ -165,6 +165,11 @@ class DipoleFlowParams(DipoleParams):
         stuck_time: [s].
         stuck_progress: [m].
         recovery_time: [s].
+        stopping_certificate: bound every closing speed so that one manoeuvre, the emergency
+            stop along the velocity, keeps every gap at once (``b_S`` of
+            :mod:`swarm.control.safety`) instead of each line of centres on its own.
+        shortcut: the path term aims at the farthest waypoint ahead the agent sees (a straight
+            segment free on the map inflated by its radius; the goal first).
     """
 
     rho: float = 0.5
@@ -192,6 +197,8 @@ class DipoleFlowParams(DipoleParams):
     stuck_time: float = 3.0
     stuck_progress: float = 0.3
     recovery_time: float = 2.0
+    stopping_certificate: bool = True
+    shortcut: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -14,7 +14,27 @@ reaches ``m``. Solving for ``w`` gives the closing-speed bound ::
     b(s) = sqrt((a T)^2 + 2 a s) - a T          for s >= 0,
     b(s) = -(sqrt((a T)^2 + 2 a |s|) - a T)     for s < 0 (inside the margin: back off),
 
-continuous through 0. For another robot the two are reciprocal and each takes half of the gap
+continuous through 0.
+
+**The stopping certificate** (``speed`` given). The bound above brakes each closing speed on its
+own, as if the whole deceleration were available along every line of centres at once; with
+several neighbours in different directions it is not (the acceleration is bounded as a vector),
+which let a crowd squeeze a robot into a state that no command could keep safe. Instead every
+bound is made to hold for *one* manoeuvre, the emergency stop: hold the command for ``T``, then
+brake along the velocity's own direction with ``a`` until at rest. A robot at speed ``S`` stops
+within ``S^2 / (2 a)`` along that straight line, of which ``w S / (2 a)`` lies along a line of
+centres it closes on with speed ``w``; so ::
+
+    w T + w S / (2 a) <= s      i.e.      w <= b_S(s) = s / (T + S / (2 a))     (s >= 0)
+
+(``b(s)`` as above for ``s < 0``). ``b_S <= b`` whenever ``w <= S``, with equality head-on (``w =
+S``). If every robot keeps every bound, all of them can stop at once: each one's stopping path is
+a straight segment whose extent along each line of centres is within its share, so the
+projection of the two positions onto that line -- a lower bound of their distance -- never
+shrinks below the margin. The QP is linear in ``w``, so ``S`` is bounded from above: by the speed
+limit, or by the current speed plus the window.
+
+For another robot the two are reciprocal and each takes half of the gap
 (``s = (g - m) / 2``, so each bounds its own approach and the sum stays brakeable when both
 do); a static obstacle does not move, so ``s = g - m`` in full. Every bound is a half-plane
 ``n . v <= b`` on the velocity (``n`` the unit vector toward the peer or the obstacle). The
@@ -47,8 +67,11 @@ FloatArray = NDArray[np.float64]
 _TOL = 1e-9
 
 
-def closing_speed_bound(share: ArrayLike, accel: float, period: ArrayLike) -> FloatArray:
-    """The closing-speed bound ``b(s)`` [m/s] of the module docstring.
+def closing_speed_bound(
+    share: ArrayLike, accel: float, period: ArrayLike, speed: float | None = None
+) -> FloatArray:
+    """The closing-speed bound ``b(s)`` [m/s] of the module docstring, or with ``speed`` the
+    stopping certificate's ``b_S(s)`` (``s >= 0``; ``b(s)`` below 0).
 
     Args:
         share: ``s`` [m], the part of the gap beyond the margin this robot may use (any shape;
@@ -56,11 +79,16 @@ def closing_speed_bound(share: ArrayLike, accel: float, period: ArrayLike) -> Fl
         accel: braking deceleration ``a`` [m/s^2], > 0.
         period: ``T`` [s], the time a command is held (control period + data age), broadcast
             with ``share``.
+        speed: ``S`` [m/s], an upper bound of the robot's speed (``None``: the per-line bound).
     """
     s = np.asarray(share, dtype=np.float64)
-    at = accel * np.asarray(period, dtype=np.float64)
+    t = np.asarray(period, dtype=np.float64)
+    at = accel * t
     mag = np.sqrt(at * at + 2.0 * accel * np.abs(s)) - at
     out: FloatArray = np.sign(s) * mag
+    if speed is not None:
+        stop = np.maximum(s, 0.0) / (t + max(float(speed), 0.0) / (2.0 * accel))
+        out = np.where(s >= 0, np.minimum(out, stop), out)
     return out
 
 
@@ -178,6 +206,7 @@ def filter_velocity(
     reach: float = 3.0,
     velocity: ArrayLike | None = None,
     window: float | None = None,
+    stopping: bool = False,
 ) -> FloatArray:
     """The safe velocity (2,) [m/s, world frame] closest to ``v_des``.
 
@@ -204,6 +233,9 @@ def filter_velocity(
             the window stays a hard limit and the worst closing-speed excess is minimised
             (brake as hard as possible, without a sideways swing that would eat the
             actuator's acceleration).
+        stopping: use the stopping certificate ``b_S`` (module docstring) with ``S`` the
+            smaller of ``max_speed`` and ``|velocity| + window`` (``max_speed`` without a
+            window).
     """
     p = np.asarray(position, dtype=np.float64).reshape(2)
     pp = np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2)
@@ -214,11 +246,17 @@ def filter_velocity(
     gap = dist - radius - pr
     use = (gap < reach) & (dist > 1e-9)
     normals = rel[use] / dist[use, None]
-    bounds = closing_speed_bound(0.5 * (gap[use] - margin), accel, pt[use])
+    top: float | None = None
+    if stopping:
+        top = float(max_speed)
+        if velocity is not None and window is not None and window > 0:
+            v_now = np.asarray(velocity, dtype=np.float64).reshape(2)
+            top = min(top, float(np.hypot(v_now[0], v_now[1])) + window)
+    bounds = closing_speed_bound(0.5 * (gap[use] - margin), accel, pt[use], top)
     if obstacle_gaps is not None and obstacle_normals is not None:
         og = np.asarray(obstacle_gaps, dtype=np.float64).reshape(-1)
         on = np.asarray(obstacle_normals, dtype=np.float64).reshape(-1, 2)
-        b_obs = closing_speed_bound(og - obstacle_margin, accel, obstacle_period)
+        b_obs = closing_speed_bound(og - obstacle_margin, accel, obstacle_period, top)
         normals = np.vstack([normals, on])
         bounds = np.concatenate([bounds, b_obs])
     if velocity is not None and window is not None and window > 0:

@@ -24,10 +24,13 @@ __all__ = ["filter_velocity_kernel", "half_plane_qp_kernel", "obstacle_constrain
 
 
 @njit(cache=True, nogil=True)
-def _bound(s: float, accel: float, period: float) -> float:
+def _bound(s: float, accel: float, period: float, speed: float) -> float:
+    """``closing_speed_bound`` for one value; ``speed < 0`` = ``None``."""
     at = accel * period
     mag = np.sqrt(at * at + 2.0 * accel * abs(s)) - at
     out: float = np.sign(s) * mag
+    if speed >= 0.0 and s >= 0.0:
+        out = min(out, s / (period + speed / (2.0 * accel)))
     return out
 
 
@@ -174,6 +177,7 @@ def filter_velocity_kernel(
     v0x: float,
     v0y: float,
     window: float,
+    stopping: bool,
 ) -> tuple[float, float]:
     """:func:`filter_velocity` with a velocity window (``window > 0``; 0 = none)."""
     kp = peer_positions.shape[0]
@@ -182,6 +186,11 @@ def filter_velocity_kernel(
     n = np.empty((kp + ko + nw, 2))
     b = np.empty(kp + ko + nw)
     hard = np.zeros(kp + ko + nw, dtype=np.bool_)
+    top = -1.0
+    if stopping:
+        top = max_speed
+        if window > 0:
+            top = min(top, np.hypot(v0x, v0y) + window)
     k = 0
     for j in range(kp):
         rx = peer_positions[j, 0] - px
@@ -191,12 +200,12 @@ def filter_velocity_kernel(
         if gap < reach and dist > 1e-9:
             n[k, 0] = rx / dist
             n[k, 1] = ry / dist
-            b[k] = _bound(0.5 * (gap - margin), accel, peer_periods[j])
+            b[k] = _bound(0.5 * (gap - margin), accel, peer_periods[j], top)
             k += 1
     for j in range(ko):
         n[k, 0] = obstacle_normals[j, 0]
         n[k, 1] = obstacle_normals[j, 1]
-        b[k] = _bound(obstacle_gaps[j] - obstacle_margin, accel, obstacle_period)
+        b[k] = _bound(obstacle_gaps[j] - obstacle_margin, accel, obstacle_period, top)
         k += 1
     for a in range(nw):
         ang = a * (np.pi / 6)

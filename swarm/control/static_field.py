@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm.core.grid import OccupancyGrid
 
-__all__ = ["EPS", "TIE", "FlowField", "ObstacleField", "as_points"]
+__all__ = ["EPS", "TIE", "FlowField", "ObstacleField", "as_points", "segment_is_free"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -321,3 +321,44 @@ class ObstacleField:
         )
         out: FloatArray = mag[:, None] * grad
         return out
+
+
+# --------------------------------------------------------------------- line of sight
+def segment_is_free(grid: OccupancyGrid, a: ArrayLike, b: ArrayLike) -> bool:
+    """Whether the segment from ``a`` to ``b`` [m, world frame] runs in free space of ``grid``:
+    both ends inside the map and no point of the segment in the *open* interior of a blocked
+    cell (touching a blocked cell's edge or corner is free). Exact; on a grid inflated by a
+    robot's radius (:meth:`OccupancyGrid.inflate`) this says that the robot can drive the
+    segment without touching an obstacle.
+
+    Every blocked cell of the segment's bounding box is clipped against the segment at once
+    (Liang-Barsky, the cell shrunk by :data:`TIE` cells).
+    """
+    pa = np.asarray(a, dtype=np.float64).reshape(2)
+    pb = np.asarray(b, dtype=np.float64).reshape(2)
+    if not bool(np.all(grid.contains(np.stack([pa, pb])))):
+        return False
+    qa, qb = grid.world_to_lattice(pa), grid.world_to_lattice(pb)
+    lo = np.maximum(np.floor(np.minimum(qa, qb)).astype(np.int64) - 1, 0)
+    hi = np.minimum(
+        np.floor(np.maximum(qa, qb)).astype(np.int64) + 1, [grid.width - 1, grid.height - 1]
+    )
+    sub = grid.occupied[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1]
+    iy, ix = np.nonzero(sub)
+    if len(ix) == 0:
+        return True
+    x0, y0 = ix + lo[0] + TIE, iy + lo[1] + TIE  # the open cells, shrunk a little
+    x1, y1 = x0 + 1 - 2 * TIE, y0 + 1 - 2 * TIE
+    d = qb - qa
+    t_in = np.zeros(len(ix))
+    t_out = np.ones(len(ix))
+    inside = np.ones(len(ix), dtype=bool)
+    for k, (c0, c1) in enumerate(((x0, x1), (y0, y1))):
+        if abs(d[k]) < EPS:
+            inside &= (qa[k] > c0) & (qa[k] < c1)
+            continue
+        ta, tb = (c0 - qa[k]) / d[k], (c1 - qa[k]) / d[k]
+        t_in = np.maximum(t_in, np.minimum(ta, tb))
+        t_out = np.minimum(t_out, np.maximum(ta, tb))
+    hit = inside & (t_in < t_out)
+    return not bool(hit.any())

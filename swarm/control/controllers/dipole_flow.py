@@ -6,9 +6,10 @@ import math
 from typing import ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from swarm.control.controllers.dipole_paper import PaperDipoleFlowController
-from swarm.control.fields_numba import pair_force_sum
+from swarm.control.fields_numba import pair_force_sum, segment_free
 from swarm.control.neighbours import near_arrays, select_neighbours
 from swarm.control.params import DipoleFlowParams, FlowParams
 from swarm.control.safety_numba import filter_velocity_kernel, obstacle_constraints_kernel
@@ -54,6 +55,8 @@ class DipoleFlowController(PaperDipoleFlowController):
         self._best_progress = -math.inf
         self._best_at = 0.0
         self._recover_until = -math.inf
+        self._waypoints = np.asarray(path.waypoints, dtype=np.float64).reshape(-1, 2)
+        self._inflated_cache: dict[float, NDArray[np.bool_]] = {}
 
     # -- 1. peers
     def _peers(self, me: AgentState, peers: Neighbours) -> Neighbours:
@@ -79,6 +82,35 @@ class DipoleFlowController(PaperDipoleFlowController):
         i = min(self.progress, f.n_segments - 1)
         t = float(np.dot(me.position - f.starts[i], f.directions[i]))
         return float(self._cum[i] + min(max(t, 0.0), f.lengths[i]))
+
+    def path_field(self, me: AgentState) -> FloatArray:
+        """The path term (2,) [m]: with ``shortcut``, ``k2`` times the unit vector to the
+        farthest waypoint ahead that the agent sees (a straight segment free on the map
+        inflated by its radius, the goal first); otherwise, or when it sees none, eq. (1) of
+        the tracked segments (:meth:`FlowController.path_field`, which also keeps the progress
+        and the terminal rule)."""
+        base = super().path_field(me)
+        p = self.params
+        if not p.shortcut or me.distance_to_goal < p.slow_radius:
+            return base
+        occ = self._inflated(me.radius)
+        ox, oy = self._origin
+        px, py = float(me.position[0]), float(me.position[1])
+        for q in self._waypoints[: self.progress : -1]:  # the goal first, down to segment's end
+            dx, dy = float(q[0]) - px, float(q[1]) - py
+            n = math.hypot(dx, dy)
+            if n > 1e-9 and segment_free(occ, ox, oy, self._res, px, py, float(q[0]), float(q[1])):
+                return np.array([p.k2 * dx / n, p.k2 * dy / n])
+        return base
+
+    def _inflated(self, radius: float) -> NDArray[np.bool_]:
+        """The map inflated by ``radius`` [m] as a contiguous bool array (cached per radius)."""
+        key = float(radius)
+        occ = self._inflated_cache.get(key)
+        if occ is None:
+            occ = np.ascontiguousarray(self.grid.inflate(radius).occupied, dtype=np.bool_)
+            self._inflated_cache[key] = occ
+        return occ
 
     # -- 3. peers' field
     def dipole_vector(self, me: AgentState, peers: Neighbours) -> FloatArray:
@@ -238,6 +270,7 @@ class DipoleFlowController(PaperDipoleFlowController):
             float(me.velocity[0]),
             float(me.velocity[1]),
             0.9 * p.max_accel * period,
+            p.stopping_certificate,
         )
         return np.array([vx, vy])
 
