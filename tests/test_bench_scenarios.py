@@ -92,3 +92,24 @@ def test_tiny_bench_run_writes_every_metric(tmp_path: Path) -> None:
     again = combine([tmp_path / "flow.json", tmp_path / "flow.json"], tmp_path / "m2", False)
     assert len(again["runs"]) == 1  # a later file's run replaces the same one, no duplicate
     assert json.loads((tmp_path / "m/scenarios.json").read_text())["summary"] == result["summary"]
+
+
+@pytest.mark.timeout(300)
+def test_orca_ideal_runs_beside_the_world_and_every_ratio_names_its_orca(tmp_path: Path) -> None:
+    circle = str(ROOT / "scenarios/circle8.toml")
+    result = run_bench([circle], ["dipole-flow", "orca-ideal"], {"dipole-flow": 1, "orca-ideal": 2},
+                       out=tmp_path, progress=False, plots=False)  # fmt: skip
+    json.dumps(result)
+    ideal = [r for r in result["runs"] if r["controller"] == "orca-ideal"]
+    assert [r["seed"] for r in ideal] == [0, 1]
+    for r in ideal:
+        assert set(r) >= KEYS and r["transport"] == "rvo2"
+        assert r["arrived"] == r["total"] == 8 and r["agent_obstacle"] == 0
+        # 18 m across at 1 m/s with the same goal braking: no sooner than 18 s
+        assert 18.0 < r["makespan"] < 40.0
+    assert ideal[0]["arrival_times"] != ideal[1]["arrival_times"]  # the seed moves the starts
+    rows = {r["controller"]: r for r in result["summary"]}
+    df, ref = rows["dipole-flow"], rows["orca-ideal"]
+    assert ref["success"] == ref["runs"]  # RVO2 is clean on 8 agents (it grazes on 16)
+    assert df["ratios"] == {"orca-ideal": pytest.approx(df["makespan"] / ref["makespan"])}
+    assert ref["ratios"] == {} and df["ratio"] is None  # no plain orca in this run

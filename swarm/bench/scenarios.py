@@ -18,6 +18,13 @@ window of ``--deadlock-time`` seconds before they arrived or the run ended (comp
 trajectories). One figure per scenario (``DIR/<scenario>.png``): the first seed's trajectories
 of every controller side by side. A Zenoh spot check runs one scenario x one seed x
 ``dipole-flow`` as real processes in lockstep and compares its outcome with the inproc run.
+
+Which ORCA. ``orca`` is RVO2 in every agent under the World's acceleration bound (its
+assumption that a velocity is reached within a step does not hold there); ``orca-accel`` is the
+fair ORCA in the World (NH-ORCA's tracking-error discs, :mod:`swarm.control.controllers.
+orca_accel`); ``orca-ideal`` is RVO2 in its own simulator on the same perturbed scenario
+(:mod:`swarm.bench.orca_ideal`: velocities reached at once, no physics, no network; no figure,
+no deadlock count). Every makespan is compared with each of them by name (``ratios``).
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.bench.metrics import DEADLOCK_PROGRESS, deadlocked_agents, run_metrics
+from swarm.bench.orca_ideal import IDEAL, ideal_params, run_ideal
 from swarm.core.errors import EXIT_OK, InputError
 from swarm.results.record import RunRecord
 from swarm.scenario.overrides import START_JITTER, perturb_starts, scenario_with
@@ -53,7 +61,9 @@ __all__ = [
     "run_one",
 ]
 
-CONTROLLERS = ("dipole-flow", "orca", "flow", "dipole-flow-paper")
+CONTROLLERS = ("dipole-flow", "orca-accel", "orca-ideal", "orca", "flow", "dipole-flow-paper")
+REFERENCES = ("orca-ideal", "orca-accel", "orca")
+"""The ORCAs every makespan is compared with (``ratios``), each by name."""
 ROOT = Path(__file__).resolve().parent.parent.parent
 FloatArray = NDArray[np.float64]
 
@@ -166,6 +176,15 @@ _Task = tuple[str, str, int, str, str | None, float, bool, dict[str, float | boo
 def _job(args: _Task) -> dict[str, Any]:
     path, controller, seed, transport, out, deadlock_time, keep, params = args
     t0 = time.perf_counter()
+    if controller == IDEAL:  # RVO2 in its own simulator, not the World: no record, no figure
+        from swarm.scenario.loader import load_scenario
+
+        ideal = load_scenario(path)
+        mapping = dict(ideal.controller.params) if ideal.controller.name == "orca" else {}
+        mapping.update(params)
+        result = run_ideal(perturb_starts(ideal, seed), ideal_params(mapping), seed=seed)
+        result.update(file=path, bench_wall=time.perf_counter() - t0)
+        return result
     record, sc = run_one(path, controller, seed, transport, out, params)
     row = run_metrics(record, deadlock_time)
     row["file"] = path
@@ -280,8 +299,10 @@ def _mean(xs: Sequence[float | None]) -> float | None:
 def summarise(
     rows: Sequence[Mapping[str, Any]], controllers: Sequence[str]
 ) -> list[dict[str, Any]]:
-    """One row per (scenario, controller) over the seeds; ``ratio`` = this makespan / ORCA's
-    where ORCA succeeded in every seed (dipole-flow rows only)."""
+    """One row per (scenario, controller) over the seeds; ``ratios[ref]`` = this makespan /
+    that of the ORCA ``ref`` (:data:`REFERENCES`: ``orca-ideal`` in RVO2's own simulator,
+    ``orca-accel`` and ``orca`` in the World) where ``ref`` succeeded in every seed (rows of
+    the other controllers); ``ratio`` is the one to plain ``orca`` (kept for old readers)."""
     out: list[dict[str, Any]] = []
     files = list(dict.fromkeys(r["file"] for r in rows))
     for f in files:
@@ -308,13 +329,17 @@ def summarise(
                 "path_ratio": _mean([r["path_ratio"] for r in rs]),
                 "deadlocks": sum(r["deadlocks"] for r in rs),
                 "ratio": None,
+                "ratios": {},
             }
-        orca = by.get("orca")
-        for c, row in by.items():
-            if c == "orca" or orca is None or row["makespan"] is None:
+        for ref in REFERENCES:
+            base = by.get(ref)
+            if base is None or base["success"] != base["runs"] or not base["makespan"]:
                 continue
-            if orca["success"] == orca["runs"] and orca["makespan"]:
-                row["ratio"] = row["makespan"] / orca["makespan"]
+            for c, row in by.items():
+                if c not in REFERENCES and row["makespan"] is not None:
+                    row["ratios"][ref] = row["makespan"] / base["makespan"]
+        for row in by.values():
+            row["ratio"] = row["ratios"].get("orca")
         out += list(by.values())
     return out
 
@@ -325,7 +350,8 @@ def _f(x: float | None, nd: int = 2) -> str:
 
 
 _HEAD = ["scenario", "controller", "ok runs", "arrived", "agent-agent", "agent-obstacle",
-         "min sep m", "makespan s", "mean ttg s", "path ratio", "deadlocks", "/ ORCA"]  # fmt: skip
+         "min sep m", "makespan s", "mean ttg s", "path ratio", "deadlocks",
+         "/ orca-ideal", "/ orca-accel", "/ orca (World)"]  # fmt: skip
 
 
 def _cells(r: Mapping[str, Any]) -> list[str]:
@@ -333,7 +359,8 @@ def _cells(r: Mapping[str, Any]) -> list[str]:
         r["scenario"], r["controller"], f"{r['success']}/{r['runs']}",
         f"{r['arrived']}/{r['total']}", str(r["agent_agent"]), str(r["agent_obstacle"]),
         _f(r["min_separation"], 3), _f(r["makespan"]), _f(r["mean_time_to_goal"]),
-        _f(r["path_ratio"], 3), str(r["deadlocks"]), _f(r["ratio"], 3),
+        _f(r["path_ratio"], 3), str(r["deadlocks"]),
+        *(_f(r.get("ratios", {}).get(ref), 3) for ref in REFERENCES),
     ]  # fmt: skip
 
 
@@ -399,7 +426,7 @@ def _params(items: Sequence[str], controllers: Sequence[str]) -> dict[str, float
                 f"not a number or a boolean: {raw!r}", field=f"--param {key}"
             ) from None
     for c in controllers:
-        params_from_mapping(c, out)  # unknown keys and bad values fail here, before any run
+        params_from_mapping("orca" if c == IDEAL else c, out)  # fails here, before any run
     return out
 
 
@@ -497,11 +524,11 @@ def main(args: argparse.Namespace) -> int:
     files = _files(args.scenarios)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     for c in controllers:
-        if c not in available_controllers():
+        if c not in (*available_controllers(), IDEAL):
             raise InputError(
                 f"unknown controller {c!r}",
                 field="--controllers",
-                fix=f"use some of {', '.join(available_controllers())}",
+                fix=f"use some of {', '.join((*available_controllers(), IDEAL))}",
             )
     if args.seeds < 1 or args.jobs < 1:
         raise InputError("must be >= 1", field="--seeds/--jobs")
