@@ -16,6 +16,7 @@ This module is pure numpy/scipy: no plotting, no transport, no physics.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -24,7 +25,51 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm.core.errors import InputError
 
-__all__ = ["MapError", "OccupancyGrid"]
+__all__ = [
+    "AUTO_MAX_CELLS",
+    "AUTO_SHARE",
+    "AUTO_TRIGGER",
+    "MapError",
+    "OccupancyGrid",
+    "auto_subdivision",
+]
+
+AUTO_SHARE = 0.1
+"""Largest over-approximation of the inflation, as a share of the radius, that
+:func:`auto_subdivision` aims at."""
+AUTO_TRIGGER = 0.5
+""":func:`auto_subdivision` subdivides only where a cell is wider than this share of the radius
+(the project's maps at 0.1 m with 0.3 m robots are planned as they are)."""
+AUTO_MAX_CELLS = 1_000_000
+"""Most cells :func:`auto_subdivision` lets a subdivided grid have."""
+
+
+def auto_subdivision(
+    resolution: float,
+    cells: int,
+    radius: float,
+    *,
+    share: float = AUTO_SHARE,
+    trigger: float = AUTO_TRIGGER,
+    max_cells: int = AUTO_MAX_CELLS,
+) -> int:
+    """The factor ``k`` a grid of ``cells`` cells of ``resolution`` [m] is split by
+    (:meth:`OccupancyGrid.subdivide`) for robots of ``radius`` [m].
+
+    Exact inflation over whole cells (:meth:`OccupancyGrid.inflate`) blocks a cell when any
+    point of it is closer than ``radius`` to an obstacle, so next to a straight wall it demands
+    up to one cell more clearance than ``radius`` (a cell diagonal at a corner): a robot of
+    radius 0.2 m on 0.5 m cells loses every cell that touches a wall, and one-cell doors close.
+    The factor is 1 when ``resolution <= trigger * radius``; otherwise the smallest ``k`` with
+    ``resolution / k <= share * radius``, lowered until the grid has at most ``max_cells`` cells
+    (then the over-approximation is larger than ``share``; at least 1). ``radius <= 0``: 1.
+    """
+    if radius <= 0 or resolution <= trigger * radius:
+        return 1
+    k = math.ceil(resolution / (share * radius) - 1e-9)
+    while k > 1 and cells * k * k > max_cells:
+        k -= 1
+    return k
 
 
 class MapError(InputError):

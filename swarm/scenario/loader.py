@@ -27,11 +27,13 @@ Loader rules (beyond the contract's schema):
 
   Every group also takes ``agent_radius`` (0.3 m), ``max_speed`` (1.0 m/s) and ``spawn_at``
   (0.0 s).
-* ``[map] subdivide = k`` (optional integer, default 1; an extension of the contract): every map
-  cell is split into ``k x k`` cells of ``resolution / k`` metres, same extent. Needed for maps
-  with one-cell aisles (MovingAI warehouses): exact inflation closes a one-cell aisle for any
-  radius > 0, a subdivided one keeps a lane on its centre line. Consumers must get the grid from
-  :meth:`Scenario.load_grid`, which applies it.
+* ``[map] subdivide = k`` (optional integer; an extension of the contract): every map cell is
+  split into ``k x k`` cells of ``resolution / k`` metres, same extent. Exact inflation closes a
+  one-cell aisle for any radius > 0, a subdivided one keeps a lane on its centre line. Without
+  the key the factor is automatic (:func:`swarm.core.grid.auto_subdivision` for the smallest
+  agent radius: 1 unless a cell is wider than half the radius, else fine enough that the
+  inflation over-approximates the radius by at most 10 %, at most 10^6 cells); ``subdivide = 1``
+  turns it off. Consumers must get the grid from :meth:`Scenario.load_grid`, which applies it.
 * Checks that need the map (done by :func:`load_scenario` unless ``check_map=False``): every start
   and goal lies in the map and is free for the agent's radius (``grid.inflate(r).is_free(p)``).
   Independently of the map: agents spawning at the same time must not overlap at their starts,
@@ -218,7 +220,7 @@ _AGENT_KEYS = ("id", "start", "goal", "radius", "max_speed", "spawn_at", "fail_a
 
 def _parse_map(
     r: TableReader, data: Mapping[str, Any], source: Path
-) -> tuple[Path, float | None, int]:
+) -> tuple[Path, float | None, int | None]:
     if "map" not in data:
         raise r.error("map", "is required", 'add a [map] table with file = "maps/....png"')
     tbl = r.table(data, "map")
@@ -241,7 +243,7 @@ def _parse_map(
         resolution = r.number(
             tbl, "resolution", "map.resolution", lo=0.0, lo_open=True, what="metres per cell > 0"
         )
-    subdivide = 1
+    subdivide: int | None = None  # absent: automatic (Scenario.load_grid)
     if "subdivide" in tbl:
         subdivide = r.integer(tbl, "subdivide", "map.subdivide", lo=1)
     if not map_file.is_file():

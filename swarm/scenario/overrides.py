@@ -21,11 +21,12 @@ def scenario_with(scenario: Scenario, **changes: Any) -> Scenario:
     """A copy of ``scenario`` with fields replaced (``dataclasses.replace``); the grid cache is
     kept when the map stays the same."""
     new = replace(scenario, **changes)
-    same_map = (new.map_file, new.resolution, new.subdivide) == (
-        scenario.map_file,
-        scenario.resolution,
-        scenario.subdivide,
-    )
+
+    def key(s: Scenario) -> tuple[Any, ...]:  # the automatic subdivision follows the radii
+        radius = min((a.radius for a in s.agents), default=0.0) if s.subdivide is None else None
+        return (s.map_file, s.resolution, s.subdivide, radius)
+
+    same_map = key(new) == key(scenario)
     if same_map:
         new._grid_cache.update(scenario._grid_cache)
     return new

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from swarm.core.errors import InputError
-from swarm.core.grid import OccupancyGrid
+from swarm.core.grid import OccupancyGrid, auto_subdivision
 
 __all__ = [
     "CLOCK_MODES",
@@ -91,16 +91,18 @@ class Scenario:
     network: NetworkSpec = NetworkSpec()
     origins: tuple[str, ...] = ()
     """Per agent, where it was defined ("agents[3]" or "groups[1]"), for error messages."""
-    subdivide: int = 1
+    subdivide: int | None = None
     """``[map] subdivide = k`` (extension): every map cell is split into ``k x k`` cells of
-    ``resolution / k`` [m] before use; the map's extent in metres is unchanged."""
+    ``resolution / k`` [m] before use; the map's extent in metres is unchanged. ``None`` (the
+    key absent): chosen for the smallest agent radius by
+    :func:`~swarm.core.grid.auto_subdivision` (1 unless the cells are coarse for it)."""
     _grid_cache: dict[str, OccupancyGrid] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
 
     def load_grid(self) -> OccupancyGrid:
         """The scenario's map as an :class:`~swarm.core.grid.OccupancyGrid` (loaded once,
-        cached; ``subdivide`` applied).
+        cached; ``subdivide`` applied, or the automatic factor).
 
         Raises :class:`~swarm.core.errors.InputError` naming ``map.file`` when the map cannot be
         read.
@@ -109,8 +111,12 @@ class Scenario:
         if cached is not None:
             return cached
         grid = read_scenario_map(self.map_file, self.resolution, self.source)
-        if self.subdivide > 1:
-            grid = grid.subdivide(self.subdivide)
+        k = self.subdivide
+        if k is None:
+            radius = min((a.radius for a in self.agents), default=0.0)
+            k = auto_subdivision(grid.resolution, grid.width * grid.height, radius)
+        if k > 1:
+            grid = grid.subdivide(k)
         self._grid_cache["grid"] = grid
         return grid
 
