@@ -205,5 +205,6 @@ def run_ideal(
         "statuses": {"arrived": len(done), "timeout": len(expected) - len(done)},
         "success": bool(len(done) == len(expected) and aa == 0 and ao == 0),
         "arrival_times": {specs[i].id: arrival[i] for i in range(n)},
+        "path_lengths": {specs[i].id: float(driven[i]) for i in range(n)},
         "params": {"time_horizon": p.time_horizon, "nudge": p.nudge},
     }

@@ -9,7 +9,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-BENCHMARKS = ("planner", "runtime", "scenarios", "faults")
+BENCHMARKS = ("planner", "runtime", "scenarios", "faults", "random")
 
 
 def register(subparsers: Any) -> None:
