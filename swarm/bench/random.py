@@ -223,20 +223,24 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
 
-    def note(row: dict[str, Any]) -> None:
-        rows.append(row)
-        print(f"{row['field']:<9} N={row['agents']:<3} case {row['case']:<3} "
-              f"{row['controller']:<12} {row['arrived']}/{row['total']} "
-              f"aa={row['agent_agent']} ao={row['agent_obstacle']} wall={row['wall']:.1f}s",
-              file=sys.stderr, flush=True)  # fmt: skip
+    from swarm.runtime.progress import Progress
 
-    if args.jobs > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            for row in pool.map(run_case, tasks):
-                note(row)
-    else:
-        for task in tasks:
-            note(run_case(task))
+    with Progress(len(tasks), "bench random", unit="runs") as bar:
+
+        def note(row: dict[str, Any]) -> None:
+            rows.append(row)
+            bar.advance(note=f"{row['field']} N={row['agents']} case {row['case']} "
+                        f"{row['controller']} {row['arrived']}/{row['total']} "
+                        f"aa={row['agent_agent']} ao={row['agent_obstacle']} "
+                        f"wall={row['wall']:.1f}s")  # fmt: skip
+
+        if args.jobs > 1:
+            with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+                for row in pool.map(run_case, tasks):
+                    note(row)
+        else:
+            for task in tasks:
+                note(run_case(task))
     summary = summarise(rows)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ from pathlib import Path
 from types import FrameType
 
 from swarm.results.report import load_report
+from swarm.runtime.progress import Progress
 from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.wire import keys
 from swarm.wire import messages as m
@@ -51,6 +52,7 @@ class LaunchOptions:
     progress: bool = True
     world_start_timeout: float = 60.0
     compensation: bool = True
+    video: bool = False
 
 
 class Children:
@@ -176,6 +178,8 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         ]  # fmt: skip
         if options.controller:
             argv += ["--controller", options.controller]
+        if options.video:
+            argv.append("--video")
         wproc = children.start("world", argv, logs / "world.log")
         # compile the planner and controller kernels once, here, while the world starts,
         # instead of in every agent process at once on a cold cache
@@ -199,8 +203,10 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                 )
             transport.wait(0.1)
         started: set[str] = set()
+        started_wall = time.monotonic()
         limit = scenario.world.time_limit
-        with _Progress(options.progress, limit, scenario.name) as bar:
+        show = options.progress and sys.stderr.isatty()
+        with Progress(limit, scenario.name, unit="s simulated", enabled=show) as bar:
             while wproc.poll() is None:
                 for item in events.drain():
                     try:
@@ -228,7 +234,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
                         pass
                 transport.wait(0.2)
         if wproc.returncode != 0:
-            raise RuntimeError(_world_failed(wproc.returncode, logs / "world.log"))
+            raise RuntimeError(_world_died(wproc.returncode, out, scenario, options, started_wall))
         del children.procs["world"]
         children.wait_all(5.0)  # agents see the world's token go and exit by themselves
         return load_report(out)
@@ -239,42 +245,36 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         signal.signal(signal.SIGTERM, old)
 
 
-def _world_failed(code: int | None, log: Path) -> str:
+def _world_died(
+    code: int | None, out: Path, scenario: Scenario, options: LaunchOptions, started_wall: float
+) -> str:
+    """Complete the folder of a world that died mid-run; the error message."""
+    from swarm.results.recover import complete_run_folder
+
+    if code is not None and code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        reason = f"the world process was killed by {name}"
+    else:
+        reason = f"the world process exited with status {code}"
+    try:
+        complete_run_folder(out, scenario.load_grid(), reason=reason, scenario=scenario,
+                            wall_time=time.monotonic() - started_wall,
+                            video=options.video)  # fmt: skip
+        kept = f"{out / 'report.json'} is marked incomplete, with what was saved until then"
+    except Exception as exc:  # the folder cannot be completed: say so, keep the first error
+        kept = f"the run folder could not be completed: {exc}"
+    return f"{reason} mid-run; {kept}. {_log_tail(out / 'logs' / 'world.log')}"
+
+
+def _log_tail(log: Path) -> str:
     tail = ""
     with contextlib.suppress(OSError):
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-15:])
-    return f"the world process exited with status {code}:\n{tail}"
+    return f"The end of {log}:\n{tail}" if tail.strip() else f"{log} is empty."
 
 
-class _Progress:
-    """A rich progress bar of simulated time (or nothing)."""
-
-    def __init__(self, enabled: bool, limit: float, name: str) -> None:
-        self.enabled = enabled and sys.stderr.isatty()
-        self.limit = limit
-        self.name = name
-        self._bar: object = None
-        self._task: object = None
-
-    def __enter__(self) -> _Progress:
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            bar = Progress(
-                TextColumn("[bold]{task.description}"), BarColumn(),
-                TextColumn("{task.completed:.1f}/{task.total:.0f} s simulated"),
-                TimeElapsedColumn(), console=Console(stderr=True), transient=True,
-            )  # fmt: skip
-            bar.start()
-            self._task = bar.add_task(self.name, total=self.limit)
-            self._bar = bar
-        return self
-
-    def update(self, t: float) -> None:
-        if self._bar is not None:
-            self._bar.update(self._task, completed=min(t, self.limit))  # type: ignore[attr-defined]
-
-    def __exit__(self, *exc: object) -> None:
-        if self._bar is not None:
-            self._bar.stop()  # type: ignore[attr-defined]
+def _world_failed(code: int | None, log: Path) -> str:
+    return f"the world process exited with status {code}. {_log_tail(log)}"
