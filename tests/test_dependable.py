@@ -131,3 +131,24 @@ def test_seeds_change_the_run() -> None:
 class _Path:
     def __init__(self, pts: list[list[float]]) -> None:
         self.waypoints = np.array(pts, dtype=float)
+
+
+class _Waypoints:
+    def __init__(self, pts: list[list[float]]) -> None:
+        self.waypoints = np.array(pts, dtype=float)
+
+
+def test_old_own_state_slows_the_approach_to_a_wall() -> None:
+    # a path that runs into the top border wall (y = 10) at a shallow angle; 0.2 m from it the
+    # safety filter bounds the closing speed toward the wall as if the command were held for
+    # the control period plus the age of the agent's own state (wall_age), so 0.4 s old data
+    # gives a smaller speed toward the wall than fresh data, and wall_age=false ignores the age
+    path = _Waypoints([[2.0, 9.2], [22.0, 11.0]])
+    v = {}
+    for age, wall_age in ((0.0, True), (0.4, True), (0.4, False)):
+        ctrl = make_controller("dipole-flow", path=path, grid=OPEN, params={"wall_age": wall_age})
+        me = AgentState("a", np.array([6.0, 9.5]), np.array([0.9, 0.1]), 0.3, 1.0,
+                        np.array([22.0, 9.6]), age)  # fmt: skip
+        v[(age, wall_age)] = ctrl.command(me, Neighbours.empty(), 0.0)
+    assert v[(0.4, True)][1] < v[(0.0, True)][1] - 0.03
+    np.testing.assert_allclose(v[(0.4, False)], v[(0.0, True)])

@@ -487,7 +487,7 @@ class AgentProcess:
         if c.compensation and age > 0:
             p_me, v_me = predict_own(pos[k], latest.velocities[k], latest.time, t_now, self._sent,
                                      c.max_accel)  # fmt: skip
-            me = AgentState(c.id, p_me, v_me, measured.radius, c.max_speed, goal)
+            me = AgentState(c.id, p_me, v_me, measured.radius, c.max_speed, goal, age)
             params = getattr(self._controller, "params", None)
             if not getattr(params, "extrapolate_peers", False):
                 ppos = ppos + pvel * pages[:, None]

@@ -170,6 +170,9 @@ class DipoleFlowParams(DipoleParams):
             :mod:`swarm.control.safety`) instead of each line of centres on its own.
         shortcut: the path term aims at the farthest waypoint ahead the agent sees (a straight
             segment free on the map inflated by its radius; the goal first).
+        wall_age: the obstacle bounds hold the command for the control period plus the age of
+            what the agent knows about itself (``AgentState.age``; 0 in lockstep), as the peer
+            bounds do with the peers' ages.
     """
 
     rho: float = 0.5
@@ -199,6 +202,7 @@ class DipoleFlowParams(DipoleParams):
     recovery_time: float = 2.0
     stopping_certificate: bool = True
     shortcut: bool = False
+    wall_age: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -37,6 +37,8 @@ class AgentState:
         radius: disc radius [m].
         max_speed: largest speed it may command [m/s].
         goal: (2,) goal position [m, world frame].
+        age: how old the measurement this state is predicted from is [s] (0 = measured now;
+            the agent predicts its position over it, the controller may allow for the error).
     """
 
     id: str
@@ -45,6 +47,7 @@ class AgentState:
     radius: float
     max_speed: float
     goal: FloatArray
+    age: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _vec2(self.position, "position"))
@@ -52,6 +55,7 @@ class AgentState:
         object.__setattr__(self, "goal", _vec2(self.goal, "goal"))
         object.__setattr__(self, "radius", float(self.radius))
         object.__setattr__(self, "max_speed", float(self.max_speed))
+        object.__setattr__(self, "age", max(float(self.age), 0.0))
 
     @property
     def distance_to_goal(self) -> float:

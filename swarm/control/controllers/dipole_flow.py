@@ -262,7 +262,7 @@ class DipoleFlowController(PaperDipoleFlowController):
             period + ages,
             dist - me.radius,
             normals,
-            period,
+            period + me.age if p.wall_age else period,
             p.brake_accel,
             p.safety_margin,
             p.obstacle_margin,
