@@ -121,10 +121,11 @@ class DipoleFlowParams(DipoleParams):
     effect); the numbers below them are their parameters.
 
     Attributes:
-        rho: dipole strength [m^2] (eq. 2), 0.5 instead of the literal controller's 2.0: the
-            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.32 m instead of
-            1.86 m (tuned on the suite for makespan; the gap repulsion and the safety filter,
-            not an early swerve, keep the robots apart; ``docs/method.md``).
+        rho: dipole strength [m^2] (eq. 2), 0.2 instead of the literal controller's 2.0: the
+            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.05 m instead of
+            1.86 m (tuned on the suite and the circles for makespan, issue 11; the gap repulsion,
+            the right-hand rotation and the safety filter, not an early swerve, keep the robots
+            apart; ``docs/method.md``).
         bounded_near_field: floor the pair distance of eq. (2) at the sum of the two radii, so
             the force cannot exceed its value at touching.
         track_progress: the nearest segment of eq. (1) is searched only among the current
@@ -141,7 +142,8 @@ class DipoleFlowParams(DipoleParams):
         gap_influence: its range [m of surface gap].
         pass_on_right: add :func:`~swarm.control.dipole_field.pass_right`, turning the repulsion
             of peers ahead toward the agent's right (breaks the symmetric head-on deadlock).
-        pass_gain: its gain [-] (1 = turned by up to 45 degrees).
+        pass_gain: its gain [-] (1 = turned by up to 45 degrees; 2, issue 11: crossings
+            organise into one right-hand rotation early instead of a knot at the centre).
         speed_from_field: speed ``v_max * min(1, |F|)`` instead of ``v_max`` (eq. (3) before
             normalisation): an agent whose flow is cancelled by repulsion slows down instead of
             darting along a direction that flips every tick.
@@ -175,7 +177,7 @@ class DipoleFlowParams(DipoleParams):
             bounds do with the peers' ages.
     """
 
-    rho: float = 0.5
+    rho: float = 0.2
     bounded_near_field: bool = True
     track_progress: bool = True
     clamp_to_segment: bool = True
@@ -185,7 +187,7 @@ class DipoleFlowParams(DipoleParams):
     gap_gain: float = 0.01
     gap_influence: float = 0.8
     pass_on_right: bool = True
-    pass_gain: float = 1.0
+    pass_gain: float = 2.0
     speed_from_field: bool = True
     goal_braking: bool = True
     goal_accel: float = 1.5
