@@ -74,7 +74,8 @@ def test_the_stated_defaults_are_what_the_loader_fills_in(tmp_path: Path) -> Non
     for key in loader._NETWORK_KEYS:
         assert _default(rows, f"network.{key}") == getattr(s.network, key), key
     assert _default(rows, "controller.name") == s.controller.name
-    assert _default(rows, "map.subdivide") == s.subdivide
+    assert _default(rows, "map.subdivide") == "automatic" and s.subdivide is None
+    assert s.load_grid().resolution == 0.1  # 0.1 m cells for 0.3 m robots: factor 1
     single, *circle, q1, q2, _b1, _b2 = s.agents
     assert single.id == "a1" and rows["agents.id"][2].startswith("`a<k>`")
     for key in ("radius", "max_speed", "spawn_at"):

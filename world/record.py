@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -35,6 +36,7 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
             planned_length=a.planned_length,
             collisions=p.world.agent_collisions(a.id) if a.id in p.world else 0,
             reason=a.reason,
+            host=a.request.host or None,
         )
         if a.arrival_time is not None:
             o.time_to_goal = a.arrival_time - a.spawn_time
@@ -93,4 +95,5 @@ def build_record(p: WorldProcess, *, trajectories: bool = True) -> RunRecord:
         agent_ids=ids,
         planned_paths={a.id: a.planned for a in p.agents.values() if a.planned is not None},
         extra=extra,
+        host=socket.gethostname(),
     )

@@ -108,6 +108,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
                 "end_time": _finite(a.end_time),
                 "path_ratio": ratio,
                 "reason": a.reason,
+                "host": a.host,
             }
         )
     extra: dict[str, object] = {}
@@ -138,6 +139,7 @@ def report_dict(record: RunRecord) -> dict[str, Any]:
         "path_ratio": float(np.mean(ratios)) if ratios else None,
         "statuses": statuses,
         "reasons": {a.id: a.reason for a in record.agents if not a.arrived and a.reason},
+        "host": record.host,
         "extra": extra,
         "complete": bool(record.complete),
         **({"incomplete_reason": record.incomplete_reason} if not record.complete else {}),
