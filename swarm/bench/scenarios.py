@@ -18,6 +18,13 @@ window of ``--deadlock-time`` seconds before they arrived or the run ended (comp
 trajectories). One figure per scenario (``DIR/<scenario>.png``): the first seed's trajectories
 of every controller side by side. A Zenoh spot check runs one scenario x one seed x
 ``dipole-flow`` as real processes in lockstep and compares its outcome with the inproc run.
+
+Which ORCA. ``orca`` is RVO2 in every agent under the World's acceleration bound (its
+assumption that a velocity is reached within a step does not hold there); ``orca-accel`` is the
+fair ORCA in the World (NH-ORCA's tracking-error discs, :mod:`swarm.control.controllers.
+orca_accel`); ``orca-ideal`` is RVO2 in its own simulator on the same perturbed scenario
+(:mod:`swarm.bench.orca_ideal`: velocities reached at once, no physics, no network; no figure,
+no deadlock count). Every makespan is compared with each of them by name (``ratios``).
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.bench.metrics import DEADLOCK_PROGRESS, deadlocked_agents, run_metrics
+from swarm.bench.orca_ideal import IDEAL, ideal_params, run_ideal
 from swarm.core.errors import EXIT_OK, InputError
 from swarm.results.record import RunRecord
 from swarm.scenario.overrides import START_JITTER, perturb_starts, scenario_with
@@ -52,9 +61,9 @@ __all__ = [
     "run_one",
 ]
 
-DEADLOCK_PROGRESS = 0.5
-"""Path progress [m] an agent must make within the deadlock window."""
-CONTROLLERS = ("dipole-flow", "orca", "flow", "dipole-flow-paper")
+CONTROLLERS = ("dipole-flow", "orca-accel", "orca-ideal", "orca", "flow", "dipole-flow-paper")
+REFERENCES = ("orca-ideal", "orca-accel", "orca")
+"""The ORCAs every makespan is compared with (``ratios``), each by name."""
 ROOT = Path(__file__).resolve().parent.parent.parent
 FloatArray = NDArray[np.float64]
 
@@ -132,96 +141,11 @@ def perturbed_scenario(
         dict(scenario.controller.params) if scenario.controller.name == controller else {}
     )
     params_.update(params or {})
-    if controller == "orca":
+    if controller.startswith("orca"):
         params_.setdefault("seed", seed)
     return scenario_with(
         perturb_starts(scenario, seed), controller=ControllerSpec(name=controller, params=params_)
     )
-
-
-# ------------------------------------------------------------------------------ metrics
-def _progress(points: FloatArray, waypoints: FloatArray) -> FloatArray:
-    """Arc length [m] of the nearest point of the polyline ``waypoints`` (K, 2) for each of
-    ``points`` (T, 2) (ties to the later segment)."""
-    w = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
-    if len(w) < 2:
-        return np.zeros(len(points))
-    a, b = w[:-1], w[1:]
-    seg = b - a
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    cum = np.concatenate([[0.0], np.cumsum(length)])[:-1]
-    d = seg / np.maximum(length, 1e-12)[:, None]
-    rel = points[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("tsk,sk->ts", rel, d), 0.0, length[None, :])
-    foot = a[None, :, :] + t[..., None] * d[None, :, :]
-    dist = np.hypot(*(points[:, None, :] - foot).transpose(2, 0, 1))
-    best = np.min(dist, axis=1, keepdims=True)
-    s = dist.shape[1]
-    idx = s - 1 - np.argmax((dist <= best + 1e-9)[:, ::-1], axis=1)
-    rows = np.arange(len(points))
-    out: FloatArray = cum[idx] + t[rows, idx]
-    return out
-
-
-def deadlocked_agents(record: Any, window: float, progress: float = DEADLOCK_PROGRESS) -> list[str]:
-    """Ids of the agents of ``record`` (a :class:`~swarm.results.report.RunRecord`) whose best path
-    progress grew by less than ``progress`` [m] over some ``window`` [s] while they were in the
-    world and had not arrived (agents made to fail are not counted)."""
-    traj = np.asarray(record.trajectories, dtype=np.float64).reshape(-1, 6)
-    outcomes = {a.id: a for a in record.agents}
-    out: list[str] = []
-    for k, aid in enumerate(record.agent_ids):
-        a = outcomes.get(aid)
-        wp = record.planned_paths.get(aid)
-        if a is None or a.status == "failed" or wp is None:
-            continue
-        rows = traj[traj[:, 1] == k]
-        if a.arrived and a.time_to_goal is not None:
-            rows = rows[rows[:, 0] <= (a.spawn_time or 0.0) + a.time_to_goal - 1e-9]
-        if len(rows) < 2 or rows[-1, 0] - rows[0, 0] < window:
-            continue
-        t = rows[:, 0]
-        best = np.maximum.accumulate(_progress(rows[:, 2:4], np.asarray(wp)))
-        later = np.searchsorted(t, t + window)  # first sample >= window later
-        ok = later < len(t)
-        if np.any(best[later[ok]] - best[ok] < progress):
-            out.append(aid)
-    return out
-
-
-def run_metrics(record: Any, deadlock_time: float) -> dict[str, Any]:
-    """The bench's metrics of one finished run (a :class:`~swarm.results.report.RunRecord`)."""
-    from swarm.results.report import report_dict
-
-    rep = report_dict(record)
-    expected = [a for a in rep["agents"] if a["status"] != "failed"]
-    stuck = deadlocked_agents(record, deadlock_time)
-    return {
-        "scenario": rep["scenario"],
-        "controller": rep["controller"],
-        "transport": rep["transport"],
-        "seed": rep["seed"],
-        "arrived": sum(1 for a in expected if a["arrived"]),
-        "total": len(expected),
-        "agent_agent": rep["collisions"]["agent_agent"],
-        "agent_obstacle": rep["collisions"]["agent_obstacle"],
-        "agent_mover": rep["collisions"].get("agent_mover", 0),
-        "min_separation": rep["min_separation"],
-        "makespan": rep["makespan"],
-        "mean_time_to_goal": rep["mean_time_to_goal"],
-        "path_ratio": rep["path_ratio"],
-        "deadlocks": len(stuck),
-        "deadlocked": stuck,
-        "sim_time": rep["sim_time"],
-        "wall_time": rep["wall_time"],
-        "statuses": rep["statuses"],
-        "success": bool(
-            sum(1 for a in expected if a["arrived"]) == len(expected)
-            and rep["collisions"]["agent_agent"] == 0
-            and rep["collisions"]["agent_obstacle"] == 0
-            and rep["collisions"].get("agent_mover", 0) == 0
-        ),
-    }
 
 
 # -------------------------------------------------------------------------------- runs
@@ -253,6 +177,15 @@ _Task = tuple[str, str, int, str, str | None, float, bool, dict[str, float | boo
 def _job(args: _Task) -> dict[str, Any]:
     path, controller, seed, transport, out, deadlock_time, keep, params = args
     t0 = time.perf_counter()
+    if controller == IDEAL:  # RVO2 in its own simulator, not the World: no record, no figure
+        from swarm.scenario.loader import load_scenario
+
+        ideal = load_scenario(path)
+        mapping = dict(ideal.controller.params) if ideal.controller.name == "orca" else {}
+        mapping.update(params)
+        result = run_ideal(perturb_starts(ideal, seed), ideal_params(mapping), seed=seed)
+        result.update(file=path, bench_wall=time.perf_counter() - t0)
+        return result
     record, sc = run_one(path, controller, seed, transport, out, params)
     row = run_metrics(record, deadlock_time)
     row["file"] = path
@@ -366,8 +299,10 @@ def _mean(xs: Sequence[float | None]) -> float | None:
 def summarise(
     rows: Sequence[Mapping[str, Any]], controllers: Sequence[str]
 ) -> list[dict[str, Any]]:
-    """One row per (scenario, controller) over the seeds; ``ratio`` = this makespan / ORCA's
-    where ORCA succeeded in every seed (dipole-flow rows only)."""
+    """One row per (scenario, controller) over the seeds; ``ratios[ref]`` = this makespan /
+    that of the ORCA ``ref`` (:data:`REFERENCES`: ``orca-ideal`` in RVO2's own simulator,
+    ``orca-accel`` and ``orca`` in the World) where ``ref`` succeeded in every seed (rows of
+    the other controllers); ``ratio`` is the one to plain ``orca`` (kept for old readers)."""
     out: list[dict[str, Any]] = []
     files = list(dict.fromkeys(r["file"] for r in rows))
     for f in files:
@@ -395,13 +330,17 @@ def summarise(
                 "path_ratio": _mean([r["path_ratio"] for r in rs]),
                 "deadlocks": sum(r["deadlocks"] for r in rs),
                 "ratio": None,
+                "ratios": {},
             }
-        orca = by.get("orca")
-        for c, row in by.items():
-            if c == "orca" or orca is None or row["makespan"] is None:
+        for ref in REFERENCES:
+            base = by.get(ref)
+            if base is None or base["success"] != base["runs"] or not base["makespan"]:
                 continue
-            if orca["success"] == orca["runs"] and orca["makespan"]:
-                row["ratio"] = row["makespan"] / orca["makespan"]
+            for c, row in by.items():
+                if c not in REFERENCES and row["makespan"] is not None:
+                    row["ratios"][ref] = row["makespan"] / base["makespan"]
+        for row in by.values():
+            row["ratio"] = row["ratios"].get("orca")
         out += list(by.values())
     return out
 
@@ -412,7 +351,8 @@ def _f(x: float | None, nd: int = 2) -> str:
 
 
 _HEAD = ["scenario", "controller", "ok runs", "arrived", "agent-agent", "agent-obstacle",
-         "min sep m", "makespan s", "mean ttg s", "path ratio", "deadlocks", "/ ORCA"]  # fmt: skip
+         "min sep m", "makespan s", "mean ttg s", "path ratio", "deadlocks",
+         "/ orca-ideal", "/ orca-accel", "/ orca (World)"]  # fmt: skip
 
 
 def _cells(r: Mapping[str, Any]) -> list[str]:
@@ -420,9 +360,10 @@ def _cells(r: Mapping[str, Any]) -> list[str]:
         r["scenario"], r["controller"], f"{r['success']}/{r['runs']}",
         f"{r['arrived']}/{r['total']}",
         str(r["agent_agent"]) + (f" +{r['agent_mover']} mover" if r.get("agent_mover") else ""),
-        str(r["agent_obstacle"]), _f(r["min_separation"], 3), _f(r["makespan"]),
-        _f(r["mean_time_to_goal"]),
-        _f(r["path_ratio"], 3), str(r["deadlocks"]), _f(r["ratio"], 3),
+        str(r["agent_obstacle"]),
+        _f(r["min_separation"], 3), _f(r["makespan"]), _f(r["mean_time_to_goal"]),
+        _f(r["path_ratio"], 3), str(r["deadlocks"]),
+        *(_f(r.get("ratios", {}).get(ref), 3) for ref in REFERENCES),
     ]  # fmt: skip
 
 
@@ -488,7 +429,7 @@ def _params(items: Sequence[str], controllers: Sequence[str]) -> dict[str, float
                 f"not a number or a boolean: {raw!r}", field=f"--param {key}"
             ) from None
     for c in controllers:
-        params_from_mapping(c, out)  # unknown keys and bad values fail here, before any run
+        params_from_mapping("orca" if c == IDEAL else c, out)  # fails here, before any run
     return out
 
 
@@ -586,11 +527,11 @@ def main(args: argparse.Namespace) -> int:
     files = _files(args.scenarios)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     for c in controllers:
-        if c not in available_controllers():
+        if c not in (*available_controllers(), IDEAL):
             raise InputError(
                 f"unknown controller {c!r}",
                 field="--controllers",
-                fix=f"use some of {', '.join(available_controllers())}",
+                fix=f"use some of {', '.join((*available_controllers(), IDEAL))}",
             )
     if args.seeds < 1 or args.jobs < 1:
         raise InputError("must be >= 1", field="--seeds/--jobs")

@@ -9,6 +9,7 @@ kernel                          twin module (numpy reference in its docstring)
 ``flow_at``                     :mod:`swarm.control.fields_numba`
 ``obstacle_repulsion_at``       :mod:`swarm.control.fields_numba`
 ``pair_force_sum``              :mod:`swarm.control.fields_numba`
+``segment_free``                :mod:`swarm.control.fields_numba`
 ``obstacle_constraints_kernel`` :mod:`swarm.control.safety_numba`
 ``filter_velocity_kernel``      :mod:`swarm.control.safety_numba`
 ``select_peers``                :mod:`swarm.control.neighbours_numba`
@@ -27,11 +28,17 @@ __all__ = [
     "obstacle_constraints_kernel",
     "obstacle_repulsion_at",
     "pair_force_sum",
+    "segment_free",
     "select_peers",
 ]
 
 if TYPE_CHECKING:
-    from swarm.control.fields_numba import flow_at, obstacle_repulsion_at, pair_force_sum
+    from swarm.control.fields_numba import (
+        flow_at,
+        obstacle_repulsion_at,
+        pair_force_sum,
+        segment_free,
+    )
     from swarm.control.neighbours_numba import select_peers
     from swarm.control.safety_numba import filter_velocity_kernel, obstacle_constraints_kernel
 else:
@@ -40,6 +47,7 @@ else:
     flow_at = twin(_F, "flow_at")
     obstacle_repulsion_at = twin(_F, "obstacle_repulsion_at")
     pair_force_sum = twin(_F, "pair_force_sum")
+    segment_free = twin(_F, "segment_free")
     obstacle_constraints_kernel = twin(_S, "obstacle_constraints_kernel")
     filter_velocity_kernel = twin(_S, "filter_velocity_kernel")
     select_peers = twin("swarm.control.neighbours_numba", "select_peers")

@@ -17,6 +17,7 @@ __all__ = [
     "DipoleFlowParams",
     "DipoleParams",
     "FlowParams",
+    "OrcaAccelParams",
     "OrcaParams",
     "non_negative",
     "positive",
@@ -120,10 +121,11 @@ class DipoleFlowParams(DipoleParams):
     effect); the numbers below them are their parameters.
 
     Attributes:
-        rho: dipole strength [m^2] (eq. 2), 0.5 instead of the literal controller's 2.0: the
-            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.32 m instead of
-            1.86 m (tuned on the suite for makespan; the gap repulsion and the safety filter,
-            not an early swerve, keep the robots apart; ``docs/method.md``).
+        rho: dipole strength [m^2] (eq. 2), 0.2 instead of the literal controller's 2.0: the
+            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.05 m instead of
+            1.86 m (tuned on the suite and the circles for makespan, issue 11; the gap repulsion,
+            the right-hand rotation and the safety filter, not an early swerve, keep the robots
+            apart; ``docs/method.md``).
         bounded_near_field: floor the pair distance of eq. (2) at the sum of the two radii, so
             the force cannot exceed its value at touching.
         track_progress: the nearest segment of eq. (1) is searched only among the current
@@ -140,7 +142,8 @@ class DipoleFlowParams(DipoleParams):
         gap_influence: its range [m of surface gap].
         pass_on_right: add :func:`~swarm.control.dipole_field.pass_right`, turning the repulsion
             of peers ahead toward the agent's right (breaks the symmetric head-on deadlock).
-        pass_gain: its gain [-] (1 = turned by up to 45 degrees).
+        pass_gain: its gain [-] (1 = turned by up to 45 degrees; 2, issue 11: crossings
+            organise into one right-hand rotation early instead of a knot at the centre).
         speed_from_field: speed ``v_max * min(1, |F|)`` instead of ``v_max`` (eq. (3) before
             normalisation): an agent whose flow is cancelled by repulsion slows down instead of
             darting along a direction that flips every tick.
@@ -164,9 +167,17 @@ class DipoleFlowParams(DipoleParams):
         stuck_time: [s].
         stuck_progress: [m].
         recovery_time: [s].
+        stopping_certificate: bound every closing speed so that one manoeuvre, the emergency
+            stop along the velocity, keeps every gap at once (``b_S`` of
+            :mod:`swarm.control.safety`) instead of each line of centres on its own.
+        shortcut: the path term aims at the farthest waypoint ahead the agent sees (a straight
+            segment free on the map inflated by its radius; the goal first).
+        wall_age: the obstacle bounds hold the command for the control period plus the age of
+            what the agent knows about itself (``AgentState.age``; 0 in lockstep), as the peer
+            bounds do with the peers' ages.
     """
 
-    rho: float = 0.5
+    rho: float = 0.2
     bounded_near_field: bool = True
     track_progress: bool = True
     clamp_to_segment: bool = True
@@ -176,7 +187,7 @@ class DipoleFlowParams(DipoleParams):
     gap_gain: float = 0.01
     gap_influence: float = 0.8
     pass_on_right: bool = True
-    pass_gain: float = 1.0
+    pass_gain: float = 2.0
     speed_from_field: bool = True
     goal_braking: bool = True
     goal_accel: float = 1.5
@@ -191,6 +202,9 @@ class DipoleFlowParams(DipoleParams):
     stuck_time: float = 3.0
     stuck_progress: float = 0.3
     recovery_time: float = 2.0
+    stopping_certificate: bool = True
+    shortcut: bool = False
+    wall_age: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -222,6 +236,8 @@ class OrcaParams(FlowParams):
         radius_margin: added to every radius [m] (a safety margin).
         nudge: largest random perturbation of the preferred velocity [m/s] (0 = none).
         seed: seeds the nudge (with a hash of the agent's id).
+        shortcut: aim at the farthest visible waypoint ahead (the goal, in the open) before the
+            carrot ``lookahead`` along the path.
         lookahead: carrot distance along the path [m].
         goal_accel: deceleration [m/s^2] of the goal braking.
         time_step: RVO2 ``timeStep`` [s] (the control period).
@@ -234,6 +250,7 @@ class OrcaParams(FlowParams):
     radius_margin: float = 0.05
     nudge: float = 0.2
     seed: float = 0
+    shortcut: bool = True
     lookahead: float = 1.5
     goal_accel: float = 1.5
     time_step: float = 0.05
@@ -251,3 +268,24 @@ class OrcaParams(FlowParams):
             "time_step",
         )
         non_negative(self, "radius_margin", "nudge", "seed")
+
+
+@dataclass(frozen=True)
+class OrcaAccelParams(OrcaParams):
+    """Parameters of ``"orca-accel"`` (those of :class:`OrcaParams` plus two).
+
+    Attributes:
+        tracking_error: ``epsilon`` [m], the largest lag behind the holonomic trajectory
+            allowed (NH-ORCA): every disc grows by it, and the command stays within
+            ``sqrt(2 max_accel epsilon)`` of the current velocity.
+        max_accel: the actuator's acceleration bound [m/s^2] (the world's).
+        radius_margin: added to every radius on top of ``tracking_error`` [m] (0 here).
+    """
+
+    tracking_error: float = 0.05
+    max_accel: float = 3.0
+    radius_margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive(self, "tracking_error", "max_accel")

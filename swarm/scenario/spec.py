@@ -12,7 +12,7 @@ from pathlib import Path
 
 from swarm.core.edits import MapEdit
 from swarm.core.errors import InputError
-from swarm.core.grid import OccupancyGrid
+from swarm.core.grid import OccupancyGrid, auto_subdivision
 
 __all__ = [
     "CLOCK_MODES",
@@ -125,16 +125,18 @@ class Scenario:
     """``[[map_changes]]``, sorted by time (:mod:`swarm.scenario.changes`)."""
     movers: tuple[MoverSpec, ...] = ()
     """``[[movers]]``: people and other non-cooperative bodies (:mod:`swarm.scenario.movers`)."""
-    subdivide: int = 1
+    subdivide: int | None = None
     """``[map] subdivide = k`` (extension): every map cell is split into ``k x k`` cells of
-    ``resolution / k`` [m] before use; the map's extent in metres is unchanged."""
+    ``resolution / k`` [m] before use; the map's extent in metres is unchanged. ``None`` (the
+    key absent): chosen for the smallest agent radius by
+    :func:`~swarm.core.grid.auto_subdivision` (1 unless the cells are coarse for it)."""
     _grid_cache: dict[str, OccupancyGrid] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
 
     def load_grid(self) -> OccupancyGrid:
         """The scenario's map as an :class:`~swarm.core.grid.OccupancyGrid` (loaded once,
-        cached; ``subdivide`` applied).
+        cached; ``subdivide`` applied, or the automatic factor).
 
         Raises :class:`~swarm.core.errors.InputError` naming ``map.file`` when the map cannot be
         read.
@@ -143,8 +145,12 @@ class Scenario:
         if cached is not None:
             return cached
         grid = read_scenario_map(self.map_file, self.resolution, self.source)
-        if self.subdivide > 1:
-            grid = grid.subdivide(self.subdivide)
+        k = self.subdivide
+        if k is None:
+            radius = min((a.radius for a in self.agents), default=0.0)
+            k = auto_subdivision(grid.resolution, grid.width * grid.height, radius)
+        if k > 1:
+            grid = grid.subdivide(k)
         self._grid_cache["grid"] = grid
         return grid
 
