@@ -217,6 +217,9 @@ def test_a_door_closing_in_front_of_three_agents_all_replan_through_the_other(
     # One replan each: the door; the far box (map version 1) cost none.
     assert {i: a["replans"] for i, a in agents.items()} == {"a1": 1, "a2": 1, "a3": 1}
     assert rep["extra"]["map_version"] == 2
+    for i in agents:  # the operator is told: each agent's log says why and what it planned
+        text = (tmp_path / "run" / "logs" / f"{i}.log").read_text()
+        assert "map version 2: a new obstacle cuts the path; replanned" in text, text
     for i, path in rep["extra"]["planned_paths"].items():  # the last plan: through door B
         p = np.array(path)
         k = int(np.argmin(np.abs(p[:, 0] - 8.3)))
@@ -275,3 +278,20 @@ def test_after_a_lost_change_the_agent_fetches_the_map_and_replans_on_it() -> No
     )
     keeper.follow([change], (2.0, 1.0))  # stale now
     assert keeper.follower.ignored == 1 and len(plans) == 2
+
+
+def test_swarm_edit_refuses_bad_options_before_sending_anything(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from swarm.cli import main
+
+    for argv, words in (
+        (["--name", "a/b", "--add", "1,1,2,2"], "argument --name: --name 'a/b' is not valid"),
+        (["--add", "1,2,3"], "--add: '1,2,3' has 3 numbers"),
+        (["--add", "2,1,1,2"], "--add: '2,1,1,2' is empty"),
+        ([], "nothing to change"),
+        (["--map", "maps/open.png", "--add", "1,1,2,2"], "either --map or --add/--remove"),
+    ):
+        assert main(["edit", *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert words in err, err

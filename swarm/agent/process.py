@@ -351,6 +351,7 @@ class AgentProcess:
             publish,
             lambda: self.transport.query(keys.map_key(c.world), b"", c.spawn_timeout),
             c.goal,
+            name=c.id,
         )
         t0 = time.perf_counter()
         error = keeper.first(self._start)

@@ -15,6 +15,7 @@ clearly shorter (:func:`swarm.planning.replan.worth_switching`); anything else c
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,6 +30,8 @@ from swarm.planning.replan import corridor_touched, remaining_path
 from swarm.wire.mapedit import MapChange
 
 __all__ = ["CORRIDOR_MARGIN", "Decision", "MapFollower", "PathKeeper", "Planned", "plan_timed"]
+
+log = logging.getLogger(__name__)
 
 CORRIDOR_MARGIN = 0.1
 """[m] beyond its radius, the half-width of the corridor an agent's path needs."""
@@ -127,6 +130,7 @@ class PathKeeper:
         goal: tuple[float, float],
         *,
         shortcuts: bool = True,
+        name: str = "",
     ) -> None:
         self.follower = follower
         self.make = make
@@ -134,6 +138,7 @@ class PathKeeper:
         self.fetch = fetch
         self.goal = goal
         self.shortcuts = shortcuts
+        self.name = name  # the agent's id, for the log
         self.path: Any = None
         self.controller: Any = None
         self.waiting = ""  # why the agent has no path now ("" = it has one)
@@ -190,6 +195,9 @@ class PathKeeper:
             rest = polyline_length(remaining_path(self.path.waypoints, position))
             if got.path is not None and worth_switching(rest, float(got.path.length)):  # type: ignore[attr-defined]
                 self._adopt(got, replan=True)
+                log.info("agent %s: map version %d: a shorter way opened; replanned %.2f m "
+                         "(%.2f m left before)", self.name, self.follower.version,
+                         got.path.length, rest)  # type: ignore[attr-defined]  # fmt: skip
                 return
         # The path stands; the controller learns the new walls (its obstacle field).
         self.controller = self.make(self.path, self.follower.grid)
@@ -199,8 +207,11 @@ class PathKeeper:
         if got.path is None:
             self.path = None
             self.waiting = f"no path after a map change ({why}): {got.error}; waiting for the next"
+            log.warning("agent %s: %s", self.name, self.waiting)
             return
         self._adopt(got, replan=True)
+        log.info("agent %s: map version %d: %s; replanned %.2f m in %.0f ms", self.name,
+                 self.follower.version, why, got.path.length, 1e3 * got.seconds)  # type: ignore[attr-defined]  # fmt: skip
 
     def _adopt(self, got: Planned, *, replan: bool) -> None:
         self.path = got.path

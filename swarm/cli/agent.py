@@ -145,7 +145,6 @@ def _check_options(args: argparse.Namespace) -> None:
     try:
         if args.id is not None:
             keys.check_name("--id", args.id)
-        keys.check_name("--name", args.name)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     if args.radius is not None and not args.radius > 0:

@@ -95,10 +95,8 @@ def main(args: argparse.Namespace) -> int:
     from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
     from swarm.transport.shared import SharedTransport
     from swarm.transport.zenoh import RouterUnreachable, open_transport
-    from swarm.wire import keys
 
     try:
-        keys.check_name("--name", args.name)
         impairment = NetImpairment(args.net_delay, args.net_jitter, args.net_loss)
     except ValueError as exc:
         raise InputError(str(exc)) from None

@@ -67,10 +67,6 @@ def main(args: argparse.Namespace) -> int:
     from swarm.wire import keys
     from swarm.wire import messages as m
 
-    try:
-        keys.check_name("--name", args.name)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
     rects: dict[str, list[Any]] = {"add": [], "remove": []}
     for flag in ("add", "remove"):
         for text in getattr(args, flag):

@@ -52,9 +52,20 @@ def add_name_argument(parser: argparse.ArgumentParser) -> None:
     default is ``SWARM_NAME`` from the environment, else ``default``."""
     parser.add_argument(
         "--name",
+        type=_world_name,
         default=os.environ.get("SWARM_NAME") or DEFAULT_WORLD,
         help=f"world name (default: {DEFAULT_WORLD}); env SWARM_NAME",
     )
+
+
+def _world_name(value: str) -> str:
+    """``--name`` (or ``SWARM_NAME``) checked as one key chunk: a bad one is a usage error."""
+    from swarm.wire.keys import check_name
+
+    try:
+        return check_name("--name", value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_zenoh_arguments(

@@ -49,12 +49,7 @@ def main(args: argparse.Namespace) -> int:
     from swarm.cli.options import zenoh_options
     from swarm.transport.zenoh import open_transport
     from swarm.view.live import ViewConfig, run_view
-    from swarm.wire import keys
 
-    try:
-        keys.check_name("--name", args.name)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
     for flag, value in (("--port", args.port), ("--foxglove-port", args.foxglove_port)):
         if not 0 <= value <= 65535:
             raise InputError(f"must be a port in 0-65535, got {value}", field=flag)

@@ -74,13 +74,8 @@ def main(args: argparse.Namespace) -> int:
     """Serve the world of ``args`` until it ends or a signal stops it."""
     from swarm.cli.options import describe_session, zenoh_options
     from swarm.transport.zenoh import open_transport
-    from swarm.wire import keys
     from world.process import WorldConfig, WorldProcess, serve
 
-    try:
-        keys.check_name("--name", args.name)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
     scenario = None
     if args.scenario:
         from swarm.scenario.loader import load_scenario
