@@ -253,8 +253,8 @@ class TileView:
                 got = True
                 if stamped is not None and msg.stamp > 0:
                     stamped(msg.stamp)
-                if not msg.tile and self.agent_id not in msg.ids and self._done >= 0:
-                    self.foreign = True  # a full state without our body: not our world
+                if not msg.tile and msg.tick > self._done >= 0 and self.agent_id not in msg.ids:
+                    self.foreign = True  # a newer full state without our body: not our world
                 self._offer(msg, now)
         return got
 
@@ -272,6 +272,7 @@ class TileView:
         """Drop what was received and not taken in yet (sent before the world went)."""
         for sub in self._subscriptions():
             sub.drain()
+        self.foreign = False
 
     def forget(self) -> None:
         """Drop every tick received and every peer (the world restarted: ticks begin anew)."""
