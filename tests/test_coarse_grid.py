@@ -10,7 +10,7 @@ import pytest
 from runtime_cases import outcome
 
 from swarm.core.errors import InputError
-from swarm.core.grid import OccupancyGrid, auto_subdivision
+from swarm.core.grid import OccupancyGrid, auto_subdivision, subdivision_matters
 from swarm.scenario.loader import check_positions, load_scenario
 from swarm.scenario.overrides import scenario_with
 
@@ -46,6 +46,33 @@ def test_a_straight_wall_costs_at_most_a_tenth_of_the_radius() -> None:
     column = inf.occupied[:, round(4.5 * 0.5 / fine.resolution)]  # the door's centre line
     free_band = (~column).sum() * fine.resolution
     assert 0.5 - 2 * r - 2 * 0.1 * r - 1e-9 <= free_band <= 0.5 - 2 * r + 1e-9
+
+
+def test_subdivision_only_where_it_opens_something() -> None:
+    # An open hall of 0.2 m cells with 0.3 m robots: the cells are coarse for the radius, but a
+    # finer grid joins nothing and frees no start: the hall stays as it is (60 x 40 m at 0.05 m
+    # would be a million cells to inflate and plan on in every agent).
+    hall = np.zeros((200, 300), dtype=bool)
+    hall[[0, -1], :] = True
+    hall[:, [0, -1]] = True
+    grid = OccupancyGrid(hall, 0.2)
+    k = auto_subdivision(0.2, hall.size, 0.3)
+    assert k > 1 and not subdivision_matters(grid, k, 0.3, [(4.0, 13.25), (56.0, 26.75)])
+    # The same hall split by a wall with a door of three cells (0.6 m) for robots of radius
+    # 0.22 m: the whole cells close it (its middle cell is 0.2 m from the wall), 4 cm cells
+    # leave a lane.
+    split = hall.copy()
+    split[:, 150] = True
+    split[99:102, 150] = False
+    assert OccupancyGrid(split, 0.2).inflate(0.22).occupied[:, 150].all()
+    assert subdivision_matters(OccupancyGrid(split, 0.2), 5, 0.22)
+    # A door too narrow for the robot at any resolution, and a wall without one: nothing opens.
+    assert not subdivision_matters(OccupancyGrid(split, 0.2), 5, 0.31)
+    split[99:102, 150] = True
+    assert not subdivision_matters(OccupancyGrid(split, 0.2), 5, 0.22)
+    # A start in a cell that touches the wall, but clear of it by more than the radius.
+    assert subdivision_matters(grid, 4, 0.3, [(0.2 + 0.31, 20.0)])
+    assert not subdivision_matters(grid, 4, 0.3, [(0.2 + 0.29, 20.0)])  # blocked either way
 
 
 def _room_scenario(tmp_path: Path, n: int, subdivide: str = "") -> Path:

@@ -108,3 +108,35 @@ def test_the_realtime_clock_starts_once_the_agents_due_are_ready() -> None:
         for a in agents:
             a.close()
         world.close()
+
+
+def test_an_agent_that_could_not_listen_does_not_call_the_world_gone(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # A start-up storm: agent p's first plan takes 15 s (longer than world_timeout, 10 s), and
+    # the starved world polls only every 0.5 s, so nothing new waits in p's inbox when it looks
+    # again. Not having listened is not the world's silence: p drives on, no re-spawn.
+    from swarm.agent.replan import PathKeeper
+
+    t = [0.0]
+    specs = (AgentSpec("p", (3.0, 3.0), (20.0, 3.0)), AgentSpec("q", (3.0, 6.0), (20.0, 6.0)))
+    bus, world, _cfg = _setup(t, specs)
+    first = PathKeeper.first
+
+    def slow_first(self: PathKeeper, start: tuple[float, float]) -> str:
+        if self.name == "p":
+            t[0] += 15.0
+        return first(self, start)
+
+    monkeypatch.setattr(PathKeeper, "first", slow_first)
+    p, q = _agent(bus, t, "p", 3.0), _agent(bus, t, "q", 6.0)
+    try:
+        for k in range(1000):  # 10 s after the stall
+            if k % 50 == 0:
+                world.poll()
+            assert p.poll() is None and q.poll() is None
+            t[0] += 0.01
+        assert p.respawns == 0 and p._phase == "run"  # noqa: SLF001 -- the phase is what we test
+        assert world.tick > 0 and world.agents["p"].answered > 0
+    finally:
+        p.close()
+        q.close()
+        world.close()

@@ -162,7 +162,7 @@ class AgentProcess:
         self._token: Any = None
         self._controller: Any = None
         self._last_tick = -1
-        self._last_state_wall = clock()
+        self._last_state_wall = self._last_poll = clock()
         self._ack_since = 0.0
         self._acked = False
         self._final_code = EXIT_OK
@@ -183,6 +183,9 @@ class AgentProcess:
         if self.exit_code is not None:
             return self.exit_code
         now = self.clock()
+        if now - self._last_poll > 1.0:  # we did not listen (planning, a freeze): not the world's
+            self._last_state_wall += now - self._last_poll  # silence, which only counts listening
+        self._last_poll = now
         self._read_events()
         if self.exit_code is not None:
             return self.exit_code

@@ -19,6 +19,7 @@ planning process needs no scipy), else ``scipy.ndimage`` (the same numbers, bit 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -34,6 +35,7 @@ __all__ = [
     "MapError",
     "OccupancyGrid",
     "auto_subdivision",
+    "subdivision_matters",
 ]
 
 AUTO_SHARE = 0.1
@@ -72,6 +74,42 @@ def auto_subdivision(
     while k > 1 and cells * k * k > max_cells:
         k -= 1
     return k
+
+
+def subdivision_matters(
+    grid: OccupancyGrid,
+    k: int,
+    radius: float,
+    points: Sequence[tuple[float, float]] = (),
+) -> bool:
+    """Whether planning for robots of ``radius`` [m] on ``grid`` subdivided by ``k`` reaches
+    anything that planning on ``grid`` itself does not: two regions that the coarse
+    inflation separates but the fine one joins (a door the whole cells close), or one of
+    ``points`` (starts, goals) that is blocked coarse but free fine. An open hall gains nothing
+    from a finer grid but pays for it in every agent (k^2 cells to inflate and plan on), so
+    :meth:`~swarm.scenario.spec.Scenario.load_grid` subdivides automatically only when this
+    holds."""
+    if k <= 1 or radius <= 0:
+        return False
+    from scipy import ndimage  # the world and the launcher decide; agents receive the grid
+
+    coarse_grid, fine_grid = grid.inflate(radius), grid.subdivide(k).inflate(radius)
+    if len(points):
+        xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if np.any(fine_grid.is_free(xy) & ~coarse_grid.is_free(xy)):
+            return True
+    coarse, fine = ~coarse_grid.occupied, ~fine_grid.occupied
+    # 4-neighbour regions on the coarse grid (a diagonal touch is no passage to count on),
+    # 8-neighbour on the fine one: in doubt, subdivide.
+    coarse_labels, n = ndimage.label(coarse)
+    if n < 2:
+        return False
+    fine_labels, _ = ndimage.label(fine, structure=np.ones((3, 3), dtype=bool))
+    # Every sub-cell of a free coarse cell is free fine (it lies inside the coarse square), so
+    # the fine label of a coarse cell's first sub-cell is its region's label on the fine grid.
+    iy, ix = np.nonzero(coarse)
+    pairs = np.unique(np.stack([fine_labels[iy * k, ix * k], coarse_labels[iy, ix]]), axis=1)
+    return bool(len(np.unique(pairs[0])) < pairs.shape[1])
 
 
 class MapError(InputError):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from swarm.core.edits import MapEdit
 from swarm.core.errors import InputError
-from swarm.core.grid import OccupancyGrid, auto_subdivision
+from swarm.core.grid import OccupancyGrid, auto_subdivision, subdivision_matters
 
 __all__ = [
     "CLOCK_MODES",
@@ -149,6 +149,9 @@ class Scenario:
         if k is None:
             radius = min((a.radius for a in self.agents), default=0.0)
             k = auto_subdivision(grid.resolution, grid.width * grid.height, radius)
+            points = [p for a in self.agents for p in (a.start, a.goal)]
+            if not subdivision_matters(grid, k, radius, points):
+                k = 1
         if k > 1:
             grid = grid.subdivide(k)
         self._grid_cache["grid"] = grid
