@@ -92,6 +92,8 @@ def test_the_realtime_clock_starts_once_the_agents_due_are_ready() -> None:
             t[0] += 0.01
             if len(agents) < 3:
                 assert world.tick == 0 and world.time == 0.0  # held at the start
+            if k == 99:  # r0 got its body and planned while the others still start
+                assert "r0" in world.agents and agents[0]._phase == "run"  # noqa: SLF001
         for _ in range(100):
             world.poll()
             for a in agents:

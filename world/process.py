@@ -36,7 +36,6 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,6 +47,7 @@ from swarm.results.record import AgentStatus, RunRecord
 from swarm.transport.base import IncomingQuery, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
+from world.agents import WorldAgent
 from world.broadcast import StateBroadcast
 from world.config import WorldConfig, controller_radius
 from world.edits import MapEditor
@@ -67,28 +67,6 @@ log = logging.getLogger(__name__)
 _EPS = 1e-9
 _REPEAT_AFTER_SPAWN = 0.01  # [s, wall] a new agent subscribes to its tiles after its reply
 _RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
-
-
-@dataclass
-class _Agent:
-    id: str
-    request: m.SpawnRequest
-    spawn_tick: int
-    spawn_time: float
-    status: AgentStatus = "running"
-    answered: int = -1  # last tick answered
-    velocity: tuple[float, float] = (0.0, 0.0)
-    last_wall: float = math.nan  # wall time of the last command
-    token_seen: bool = False
-    arrival_time: float | None = None
-    end_time: float | None = None  # when its status became final [s, simulated]
-    reason: str | None = None
-    planned: NDArray[np.float64] | None = None
-    planned_length: float | None = None
-    collisions: int = 0
-    replans: int = 0
-    planning_s: float = 0.0
-    waiting: bool = False  # running without a path, waiting for a map change
 
 
 class WorldProcess:
@@ -116,7 +94,7 @@ class WorldProcess:
         self.tick = 0
         self.finished = False
         self.end_reason = ""
-        self.agents: dict[str, _Agent] = {}
+        self.agents: dict[str, WorldAgent] = {}
         self.drops = m.DropCounter(f"world {w}")
         self.latencies: list[float] = []  # [s] state broadcast -> command received, realtime
         n = max(64, 4 * len(config.schedule))
@@ -160,7 +138,7 @@ class WorldProcess:
         """Simulated time [s] of the current tick."""
         return self.world.time
 
-    def _running(self) -> list[_Agent]:
+    def _running(self) -> list[WorldAgent]:
         return [a for a in self.agents.values() if a.status == "running"]
 
     def _paced(self) -> bool:
@@ -194,6 +172,8 @@ class WorldProcess:
                     self._end("time limit" if self._time_up() else "every agent done")
                     return False
                 if self._holding(now):
+                    if self.config.mode == "realtime" and self.timeliness.started is None:
+                        self._spawn_while_waiting(now)
                     self._beat(now)
                     self._held = True
                     return True
@@ -236,8 +216,8 @@ class WorldProcess:
             if msg.tick < a.answered:
                 continue
             current = msg.tick == self.tick and msg.tick > a.answered
-            if self.config.mode == "realtime" and msg.tick == self.tick:
-                self.latencies.append(now - self._tick_wall)
+            if self.config.mode == "realtime" and msg.tick == self.tick and self._paced():
+                self.latencies.append(now - self._tick_wall)  # not while it waits to start
             self.timeliness.on_command(a.id, current=current)
             a.answered = msg.tick
             a.last_wall = now
@@ -416,7 +396,7 @@ class WorldProcess:
         """A scheduled agent never got a body (it never asked, or was refused): its outcome."""
         spec = self._schedule[agent_id]
         req = m.SpawnRequest(agent_id, spec.start, spec.goal, spec.radius, spec.max_speed, "")
-        a = _Agent(agent_id, req, self.tick, self.time, status=status)
+        a = WorldAgent(agent_id, req, self.tick, self.time, status=status)
         a.reason = why
         a.end_time = self.time
         self.agents[agent_id] = a
@@ -471,7 +451,7 @@ class WorldProcess:
                                        f"spawn refused: {reason}")  # fmt: skip
                 continue
             self.world.add_agent(req.id, req.start, req.radius, req.max_speed)
-            self.agents[req.id] = _Agent(req.id, req, self.tick, self.time)
+            self.agents[req.id] = WorldAgent(req.id, req, self.tick, self.time)
             if req.id in self._gone:
                 self._gone.discard(req.id)
             cfg = self.config
@@ -501,6 +481,16 @@ class WorldProcess:
             log.info(f"spawned agent {req.id} at {req.start}, goal {req.goal}, radius "
                      f"{req.radius:g} m, pid {req.pid}, t = {self.time:.2f} s")  # fmt: skip
         self._pending = keep
+
+    def _spawn_while_waiting(self, now: float) -> None:
+        """A realtime world waiting for the agents due at the start answers each request as it
+        comes, so that every agent plans while the rest are still starting (answering them all
+        at once made 100 processes plan at the same moment: a CPU storm in which links lapse)."""
+        if self._pending:
+            n = len(self.agents)
+            self._apply_spawns()
+            if len(self.agents) > n:
+                self._broadcast(now)  # tick 0 again, with the newcomers
 
     def _broadcast(self, now: float) -> None:
         st = self.world.state()
@@ -579,7 +569,7 @@ class WorldProcess:
                 log.info("agent %s: %d new contact(s) at t = %.2f s", agent_id, n1 - n0, self.time)
 
     def _finish(
-        self, a: _Agent, status: AgentStatus, event: str, reason: str | None = None
+        self, a: WorldAgent, status: AgentStatus, event: str, reason: str | None = None
     ) -> None:
         a.status = status
         a.reason = reason
