@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 
 from swarm.agent.clock import ClockOffset, Pinger
 from swarm.agent.predict import predict_own
+from swarm.agent.report import report_exit
 from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
@@ -162,6 +163,7 @@ class AgentProcess:
         self._token: Any = None
         self._controller: Any = None
         self._last_tick = -1
+        self._traffic0: tuple[int, int] | None = None  # what came before the clock started
         self._last_state_wall = self._last_poll = clock()
         self._ack_since = 0.0
         self._acked = False
@@ -445,6 +447,8 @@ class AgentProcess:
         if latest is None or latest.tick <= self._last_tick:
             return
         k = latest.ids.index(c.id)
+        if self._traffic0 is None and latest.tick > 0:
+            self._traffic0 = view.traffic()
         self._last_tick = latest.tick
         flags = int(latest.flags[k])
         if flags & m.FLAG_PARKED and not flags & m.FLAG_ACTIVE:
@@ -585,8 +589,11 @@ class AgentProcess:
             self._exit(self._final_code, self.reason)
 
     def traffic(self) -> tuple[int, int]:
-        """``(messages, bytes)`` of state the agent received so far."""
-        return self._view.traffic() if self._view is not None else (0, 0)
+        """``(messages, bytes)`` of state the agent received since the clock started (the
+        start-up's repeated tick 0 is not what a tick costs)."""
+        n, b = self._view.traffic() if self._view is not None else (0, 0)
+        n0, b0 = self._traffic0 or (0, 0)
+        return (n - n0, b - b0)
 
     def close(self) -> None:
         """Withdraw the token and close the transport."""
@@ -612,33 +619,3 @@ def run_agent(agent: AgentProcess, should_stop: Callable[[], bool] = lambda: Fal
     finally:
         agent.close()
     return report_exit(agent, code)
-
-
-def report_exit(agent: AgentProcess, code: int) -> int:
-    """Say on stderr how ``agent`` ended: bad messages dropped, impairment, data ages, the
-    reason when it did not arrive, and one ``swarm-agent-stats {json}`` line (ticks answered,
-    state messages and bytes received, uncovered ticks, tile subscription changes: what the
-    benchmarks read). Returns ``code``."""
-    import json
-
-    aid = agent.config.id
-    if agent.drops.total:
-        log.warning(f"agent {aid}: dropped {agent.drops.total} bad messages {agent.drops.counts}")
-    lost = getattr(agent.transport, "lost", None)
-    if lost is not None:
-        got = getattr(agent.transport, "delivered", 0)
-        log.info(f"agent {aid}: impairment delivered {got}, lost {lost}")
-    if agent.ages and max(agent.ages) > 0:
-        ages = np.array(agent.ages) * 1e3
-        log.info(f"agent {aid}: data age median {np.median(ages):.0f} ms, p99 "
-                 f"{np.percentile(ages, 99):.0f} ms")  # fmt: skip
-    if isinstance(agent, AgentProcess):  # the line the benchmarks read from the agent's log
-        msgs, nbytes = agent.traffic()
-        view = agent._view
-        stats = {"id": aid, "ticks": agent.ticks_answered, "msgs": msgs, "bytes": nbytes,
-                 "coverage_short": agent.coverage_short,
-                 "tile_changes": view.changes if view is not None else 0}  # fmt: skip
-        log.info("swarm-agent-stats %s", json.dumps(stats))
-    if code != EXIT_OK:  # the reason on stderr (docs/contract.md), also with --quiet
-        log.warning("swarm agent %s: %s", aid, agent.reason)
-    return code
