@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 from conftest import Procs, write_scenario
 
+from swarm.agent.predict import compensate_peers
 from swarm.agent.process import predict_own
 from swarm.transport.impaired import ImpairedTransport, NetImpairment, impairment_rng
 from swarm.transport.inproc import InProcBus
+from swarm.wire.messages import FLAG_ACTIVE, FLAG_PARKED
 
 
 class _Clock:
@@ -125,6 +127,23 @@ def test_predict_own_follows_commands_with_bounded_acceleration() -> None:
     assert p[0] == pytest.approx(1 / 6 + 2 / 3, abs=0.01) and p[1] == pytest.approx(0.0)
     same = predict_own(np.ones(2), np.ones(2), 2.0, 2.0, [], 3.0)
     assert same[0].tolist() == [1.0, 1.0]
+
+
+
+def test_a_body_parked_at_rest_does_not_grow_with_the_age_of_its_data() -> None:
+    # Three peers seen 0.45 s ago: parked and frozen (the world never moves it again), parked
+    # but still braking, and running at rest (it may start any moment).
+    pos = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    vel = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.0]])
+    flags = np.array([FLAG_PARKED, FLAG_PARKED, FLAG_ACTIVE], dtype=np.uint8)
+    ages = np.full(3, 0.45)
+    p, r = compensate_peers(pos, vel, np.full(3, 0.3), ages, flags, 3.0, 1.0)
+    grown = 0.3 + 0.5 * 3.0 * 0.45**2  # 0.60 m: a neighbour's goal 0.9 m away is out of reach
+    assert r.tolist() == pytest.approx([0.3, grown, grown])
+    assert p[1].tolist() == pytest.approx([2.0 + 0.5 * 0.45, 0.0])
+    assert p[0].tolist() == [0.0, 0.0]
+    same, _ = compensate_peers(pos, vel, np.full(3, 0.3), ages, flags, 3.0, 1.0, extrapolate=False)
+    assert same.tolist() == pos.tolist()
 
 
 FOUR_SWAP = """

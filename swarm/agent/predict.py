@@ -1,5 +1,6 @@
 """Where the agent's own body is now: its last measured state carried forward through the
-commands it has sent since (the world's actuator model), for data that arrives late."""
+commands it has sent since (the world's actuator model), for data that arrives late; and where
+its peers can be now (:func:`compensate_peers`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import bisect
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["predict_own"]
+from swarm.wire.messages import FLAG_PARKED
+
+__all__ = ["compensate_peers", "predict_own"]
 
 
 def predict_own(
@@ -44,3 +47,27 @@ def predict_own(
         v = v_new
         t += h
     return p, v
+
+
+def compensate_peers(
+    positions: NDArray[np.float64],
+    velocities: NDArray[np.float64],
+    radii: NDArray[np.float64],
+    ages: NDArray[np.float64],
+    flags: NDArray[np.uint8],
+    max_accel: float,
+    cap: float,
+    extrapolate: bool = True,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where peers seen ``ages`` (K,) [s] ago can be now: ``(positions, radii)``, positions
+    carried forward by their velocities (``extrapolate``; off when the controller does it
+    itself), radii grown by ``max_accel age^2 / 2`` (an unknown acceleration since), at most
+    ``cap`` [m]. A body that was parked and at rest (``FLAG_PARKED``, velocity exactly 0: the
+    world froze it for good, ``world.physics``) does not move again: no growth. Without that, at
+    400 ms of delay a robot parked on its goal grew by 0.24 m and its neighbour's goal 0.9 m
+    away was out of reach (``docs/results.md``, walls at 400 ms)."""
+    grow = np.minimum(0.5 * max_accel * ages**2, cap)
+    still = ((flags & FLAG_PARKED) != 0) & (velocities[:, 0] == 0.0) & (velocities[:, 1] == 0.0)
+    grow = np.where(still, 0.0, grow)
+    pos = positions + velocities * ages[:, None] if extrapolate else positions
+    return pos, radii + grow

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.agent.clock import ClockOffset, Pinger
-from swarm.agent.predict import predict_own
+from swarm.agent.predict import compensate_peers, predict_own
 from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.scenario.spec import AgentSpec
@@ -534,10 +534,9 @@ class AgentProcess:
             p_me, v_me = predict_own(pos[k], latest.velocities[k], latest.time, t_now, self._sent,
                                      c.max_accel)  # fmt: skip
             me = AgentState(c.id, p_me, v_me, measured.radius, c.max_speed, goal, age)
-            params = getattr(self._controller, "params", None)
-            if not getattr(params, "extrapolate_peers", False):
-                ppos = ppos + pvel * pages[:, None]
-            prad = prad + np.minimum(0.5 * c.max_accel * pages**2, c.uncertainty_cap)
+            itself = getattr(getattr(self._controller, "params", None), "extrapolate_peers", 0)
+            ppos, prad = compensate_peers(ppos, pvel, prad, pages, held.flags, c.max_accel,
+                                          c.uncertainty_cap, not itself)  # fmt: skip
         if 0 < age <= c.stop_age:  # did the tiles cover every peer that can now be near?
             shift = float(np.hypot(*(me.position - pos[k])))
             need = float(self._controller.neighbour_radius) + latest.vmax * age + shift
