@@ -9,7 +9,7 @@ import bisect
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.wire.messages import FLAG_PARKED
+from swarm.agent.parked import parked_at_rest
 
 __all__ = ["compensate_peers", "predict_own"]
 
@@ -67,7 +67,6 @@ def compensate_peers(
     400 ms of delay a robot parked on its goal grew by 0.24 m and its neighbour's goal 0.9 m
     away was out of reach (``docs/results.md``, walls at 400 ms)."""
     grow = np.minimum(0.5 * max_accel * ages**2, cap)
-    still = ((flags & FLAG_PARKED) != 0) & (velocities[:, 0] == 0.0) & (velocities[:, 1] == 0.0)
-    grow = np.where(still, 0.0, grow)
+    grow = np.where(parked_at_rest(flags, velocities), 0.0, grow)
     pos = positions + velocities * ages[:, None] if extrapolate else positions
     return pos, radii + grow

@@ -11,6 +11,10 @@ the map queryable for the current version.
 the corridor of what is left of the path (radius + :data:`CORRIDOR_MARGIN`) means a replan; a
 removed one may shorten the route, so the agent plans and switches only when the new path is
 clearly shorter (:func:`swarm.planning.replan.worth_switching`); anything else costs nothing.
+
+:meth:`PathKeeper.watch` plans again around robots parked in the way when the agent makes no
+progress (:mod:`swarm.agent.parked`); their discs stay temporary obstacles of every later plan
+until the robot is seen to move.
 """
 
 from __future__ import annotations
@@ -24,8 +28,10 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.agent.parked import ParkedWatch
 from swarm.core.edits import MapEdit, apply_edit
 from swarm.core.grid import OccupancyGrid
+from swarm.planning.around import Disc
 from swarm.planning.replan import corridor_touched, remaining_path
 from swarm.wire.mapedit import MapChange
 
@@ -50,14 +56,23 @@ class Planned:
 
 
 def plan_timed(
-    grid: OccupancyGrid, radius: float, start: tuple[float, float], goal: tuple[float, float]
+    grid: OccupancyGrid,
+    radius: float,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    discs: tuple[Disc, ...] = (),
 ) -> Planned:
-    """Theta* from ``start`` to ``goal`` on ``grid`` inflated by ``radius``, timed."""
+    """Theta* from ``start`` to ``goal`` on ``grid`` inflated by ``radius``, timed; ``discs``
+    (parked robots) as temporary obstacles (:func:`swarm.planning.around.plan_around`)."""
+    from swarm.planning.around import plan_around
     from swarm.planning.thetastar import NoPathError, ThetaStar
 
     t0 = time.process_time()
     try:
-        path = ThetaStar(grid, radius).plan(start, goal)
+        if discs:
+            path = plan_around(grid, radius, start, goal, discs)
+        else:
+            path = ThetaStar(grid, radius).plan(start, goal)
     except (NoPathError, ValueError) as exc:  # the planner's message names start and goal
         why = str(exc) if isinstance(exc, NoPathError) else f"no path: {exc}"
         return Planned(None, why, time.process_time() - t0)
@@ -143,6 +158,7 @@ class PathKeeper:
         self.controller: Any = None
         self.waiting = ""  # why the agent has no path now ("" = it has one)
         self.replans = 0
+        self.parked = ParkedWatch(follower.radius, CORRIDOR_MARGIN)
         self._query: Any = None
 
     def first(self, start: tuple[float, float]) -> str:
@@ -191,7 +207,7 @@ class PathKeeper:
         if decision == "shortcut" and self.shortcuts:
             from swarm.planning.replan import polyline_length, worth_switching
 
-            got = plan_timed(self.follower.grid, self.follower.radius, position, self.goal)
+            got = self._plan(position)
             rest = polyline_length(remaining_path(self.path.waypoints, position))
             if got.path is not None and worth_switching(rest, float(got.path.length)):  # type: ignore[attr-defined]
                 self._adopt(got, replan=True)
@@ -203,7 +219,7 @@ class PathKeeper:
         self.controller = self.make(self.path, self.follower.grid)
 
     def _replan(self, position: tuple[float, float], why: str) -> None:
-        got = plan_timed(self.follower.grid, self.follower.radius, position, self.goal)
+        got = self._plan(position)
         if got.path is None:
             self.path = None
             self.waiting = f"no path after a map change ({why}): {got.error}; waiting for the next"
@@ -213,7 +229,44 @@ class PathKeeper:
         log.info("agent %s: map version %d: %s; replanned %.2f m in %.0f ms", self.name,
                  self.follower.version, why, got.path.length, 1e3 * got.seconds)  # type: ignore[attr-defined]  # fmt: skip
 
+    def watch(self, t: float, position: tuple[float, float], peers: Any) -> bool:
+        """Plan around parked robots (``peers``: ids, positions, velocities, radii, flags, as
+        the agent holds them) when the agent at ``position`` is stuck at ``t`` [s] behind them,
+        and again without a robot that moved; whether the path (and controller) changed."""
+        if self.path is None:
+            return False
+        gone = self.parked.moved(peers)
+        if gone:
+            got = self._plan(position)
+            if got.path is None:
+                return False  # the path around them still leads to the goal
+            self._adopt(got, replan=True)
+            log.info("agent %s: parked %s moved; replanned %.2f m", self.name, ", ".join(gone),
+                     got.path.length)  # type: ignore[attr-defined]  # fmt: skip
+            return True
+        rest = remaining_path(self.path.waypoints, np.asarray(position))
+        found = self.parked.blocking(t, position, rest, peers)
+        if not found:
+            return False
+        discs = tuple(self.parked.discs.values()) + tuple(found.values())
+        got = plan_timed(self.follower.grid, self.follower.radius, position, self.goal, discs)
+        names = ", ".join(found)
+        if got.path is None:
+            log.info("agent %s: stuck behind parked %s, no way around (%s); keeps its path",
+                     self.name, names, got.error)  # fmt: skip
+            return False
+        self.parked.discs.update(found)
+        self._adopt(got, replan=True)
+        log.info("agent %s: stuck behind parked %s; replanned around %.2f m in %.0f ms",
+                 self.name, names, got.path.length, 1e3 * got.seconds)  # type: ignore[attr-defined]  # fmt: skip
+        return True
+
+    def _plan(self, position: tuple[float, float]) -> Planned:
+        discs = tuple(self.parked.discs.values())
+        return plan_timed(self.follower.grid, self.follower.radius, position, self.goal, discs)
+
     def _adopt(self, got: Planned, *, replan: bool) -> None:
+        self.parked.restart()
         self.path = got.path
         self.waiting = ""
         self.controller = self.make(got.path, self.follower.grid)
