@@ -129,7 +129,6 @@ def test_predict_own_follows_commands_with_bounded_acceleration() -> None:
     assert same[0].tolist() == [1.0, 1.0]
 
 
-
 def test_a_body_parked_at_rest_does_not_grow_with_the_age_of_its_data() -> None:
     # Three peers seen 0.45 s ago: parked and frozen (the world never moves it again), parked
     # but still braking, and running at rest (it may start any moment).
