@@ -104,7 +104,8 @@ def plan_around(
 ) -> PlannedPath:
     """Theta* from ``start`` to ``goal`` for a robot of ``radius`` [m] on ``grid`` with
     ``discs`` as obstacles. A start that only the discs' inflation covers is left by the
-    shortest straight step to a free point (within ``2 radius + 2 cells``). Raises
+    shortest straight step to a free point (within ``2 radius + 2 cells``), as is a start
+    that the whole-cell inflation of the map alone covers (up to a cell diagonal). Raises
     :class:`~swarm.planning.thetastar.NoPathError` (no way around, or the goal is covered)
     or ``ValueError`` (the start or goal is not free on ``grid`` itself)."""
     planner = ThetaStar(stamp_discs(grid, discs), radius)
@@ -115,7 +116,10 @@ def plan_around(
         raise NoPathError(f"the goal {tuple(goal)} is covered by a parked robot")
     free_map = grid.inflate(radius)
     if not bool(free_map.is_free(np.array(s))):
-        raise ValueError(f"start {s} is closer than the robot radius {radius:g} m to the map")
+        # the exact whole-cell inflation blocks points up to a cell diagonal clear of a wall
+        free_map = grid.inflate(max(radius - math.sqrt(2.0) * grid.resolution, 0.0))
+        if not bool(free_map.is_free(np.array(s))):
+            raise ValueError(f"start {s} is closer than the robot radius {radius:g} m to the map")
     step = nearest_free(planner, free_map, s, 2.0 * radius + 2.0 * grid.resolution)
     if step is None:
         raise NoPathError(f"no free point near {s} with the parked robots as obstacles")
