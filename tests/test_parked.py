@@ -52,6 +52,11 @@ def test_plan_around_takes_the_far_door_and_steps_off_the_disc() -> None:
     assert path.waypoints[:, 1].max() > 6.3  # through the far door
     d = polyline_distance(np.array([parked[:2]]), path.waypoints[1:])
     assert d[0] >= 0.6 - 1e-9  # both radii from the parked robot's centre
+    # 0.31 m from the door's corner (5.8, 3.4): clear, but in a cell the exact whole-cell
+    # inflation blocks (its square is 0.28 m from the wall's)
+    corner = (5.8 - 0.31 / 2**0.5, 3.4 + 0.31 / 2**0.5)
+    assert not ThetaStar(grid, 0.3).inflated.is_free(np.array(corner))
+    assert plan_around(grid, 0.3, corner, (10.0, 4.0), [parked]).waypoints[:, 1].max() > 6.3
     with pytest.raises(NoPathError):
         plan_around(grid, 0.3, start, (10.0, 4.0), [parked, (6.0, 7.0, 0.3)])
 
