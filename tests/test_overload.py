@@ -93,7 +93,7 @@ def test_the_realtime_clock_starts_once_the_agents_due_are_ready() -> None:
             if len(agents) < 3:
                 assert world.tick == 0 and world.time == 0.0  # held at the start
             if k == 99:  # r0 got its body and planned while the others still start
-                assert "r0" in world.agents and agents[0]._phase == "run"  # noqa: SLF001
+                assert "r0" in world.agents and agents[0]._phase == "run"
         for _ in range(100):
             world.poll()
             for a in agents:
@@ -136,7 +136,7 @@ def test_an_agent_that_could_not_listen_does_not_call_the_world_gone(monkeypatch
                 world.poll()
             assert p.poll() is None and q.poll() is None
             t[0] += 0.01
-        assert p.respawns == 0 and p._phase == "run"  # noqa: SLF001 -- the phase is what we test
+        assert p.respawns == 0 and p._phase == "run"  # the phase is what we test
         assert world.tick > 0 and world.agents["p"].answered > 0
     finally:
         p.close()
