@@ -49,3 +49,15 @@ def test_every_controller_on_one_case(tmp_path: Path) -> None:
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["summary"][0]["controller"] == "orca-ideal" and out.with_suffix(".png").is_file()
+
+
+def test_param_reaches_the_world_controller_and_a_bad_one_is_refused(tmp_path: Path) -> None:
+    # --param is for ablations: the same case with the pass-on-the-right turned off drives
+    # differently, and a key no World controller has is refused before any run (exit 2)
+    base = run_case(("open", 4, 1, "dipole-flow"))
+    off = run_case(("open", 4, 1, "dipole-flow", {"pass_on_right": False, "conflict_gate": False}))
+    assert base["path_ratio"] != off["path_ratio"]
+    code = cli_main(["bench", "random", "--agents", "4", "--cases", "1", "--fields", "open",
+                     "--controllers", "dipole-flow", "--param", "no_such_key=1",
+                     "--json", str(tmp_path / "r.json")])  # fmt: skip
+    assert code == 2 and not (tmp_path / "r.json").exists()

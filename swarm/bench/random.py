@@ -62,13 +62,20 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", default="runs/bench-random/random.json", metavar="FILE")
     p.add_argument("--figure", default=None, metavar="PNG",
                    help="extra time vs N (default: next to --json, random.png)")  # fmt: skip
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="parameter of the World controllers for every run, e.g. pass_gain=1 "
+                   "(repeatable; for ablations; checked against each of them)")  # fmt: skip
     p.add_argument("--markdown", action="store_true", help="also print the table as markdown")
     p.set_defaults(func=main)
 
 
-def run_case(task: tuple[str, int, int, str]) -> dict[str, Any]:
-    """One case (``field, n, case, controller``): the bench's row of it."""
-    field, n, case, controller = task
+def run_case(
+    task: tuple[str, int, int, str] | tuple[str, int, int, str, dict[str, float | bool]],
+) -> dict[str, Any]:
+    """One case (``field, n, case, controller[, params]``): the bench's row of it (``params``:
+    the World controller's parameters, ``--param``)."""
+    field, n, case, controller = task[:4]
+    extra_params: dict[str, float | bool] = dict(task[4]) if len(task) > 4 else {}
     from swarm.bench.random_cases import random_case, straight_times
 
     t0 = time.perf_counter()
@@ -89,7 +96,10 @@ def run_case(task: tuple[str, int, int, str]) -> dict[str, Any]:
         from swarm.scenario.overrides import scenario_with
         from swarm.scenario.spec import ControllerSpec
 
-        params: dict[str, float] = {"seed": float(case)} if controller.startswith("orca") else {}
+        params: dict[str, float | bool] = (
+            {"seed": float(case)} if controller.startswith("orca") else {}
+        )
+        params.update(extra_params)
         sc = scenario_with(sc, controller=ControllerSpec(controller, params))
         rep = report_dict(run_scenario(sc, seed=case, transport="inproc", write=False).record)
         times = {a["id"]: a["time_to_goal"] for a in rep["agents"] if a["arrived"]}
@@ -218,8 +228,12 @@ def main(args: argparse.Namespace) -> int:
                              fix=f"use some of {', '.join(known)}")  # fmt: skip
     if args.cases < 1 or args.jobs < 1:
         raise InputError("must be >= 1", field="--cases/--jobs")
-    tasks = [(f, n, k, c) for f in fields for n in agents for k in range(args.cases)
-             for c in controllers]  # fmt: skip
+    from swarm.bench.scenarios import _params
+
+    world = [c for c in controllers if c != IDEAL]
+    params = _params(args.param, world)
+    tasks = [(f, n, k, c, params if c != IDEAL else {}) for f in fields for n in agents
+             for k in range(args.cases) for c in controllers]  # fmt: skip
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
 

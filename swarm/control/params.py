@@ -171,10 +171,23 @@ class DipoleFlowParams(DipoleParams):
             stop along the velocity, keeps every gap at once (``b_S`` of
             :mod:`swarm.control.safety`) instead of each line of centres on its own.
         shortcut: the path term aims at the farthest waypoint ahead the agent sees (a straight
-            segment free on the map inflated by its radius; the goal first).
+            segment free on the map inflated by its radius; the goal first). On since issue 11:
+            an agent pushed aside by a peer drives to its goal from where it is instead of back
+            to the line it left (open crossings and circles; ``docs/method.md``).
         wall_age: the obstacle bounds hold the command for the control period plus the age of
             what the agent knows about itself (``AgentState.age``; 0 in lockstep), as the peer
             bounds do with the peers' ages.
+        conflict_gate: a peer's moment in eq. (2) (and so its dipole force and the right-hand
+            rotation of it) is weighted by how close driving on would bring the two: the agent
+            at ``speed * heading``, the peer at its velocity, closest approach within
+            ``conflict_horizon``; weight 1 when the surface gap there is below
+            ``conflict_clearance``, 0 beyond twice that, 1 whenever the gap now is below
+            ``conflict_near`` (:func:`~swarm.control.controllers.dipole_flow.conflict_weights`).
+            Peers that would pass clear no longer push the agent off its line or slow it; the
+            gap repulsion and the safety filter are not weighted (issue 11).
+        conflict_horizon: [s].
+        conflict_clearance: [m of surface gap].
+        conflict_near: [m of surface gap].
     """
 
     rho: float = 0.2
@@ -203,13 +216,19 @@ class DipoleFlowParams(DipoleParams):
     stuck_progress: float = 0.3
     recovery_time: float = 2.0
     stopping_certificate: bool = True
-    shortcut: bool = False
+    shortcut: bool = True
     wall_age: bool = True
+    conflict_gate: bool = True
+    conflict_horizon: float = 3.0
+    conflict_clearance: float = 0.3
+    conflict_near: float = 0.2
 
     def __post_init__(self) -> None:
         super().__post_init__()
         positive(
             self,
+            "conflict_horizon",
+            "conflict_clearance",
             "gap_influence",
             "goal_accel",
             "brake_accel",
@@ -219,7 +238,9 @@ class DipoleFlowParams(DipoleParams):
             "stuck_progress",
             "recovery_time",
         )
-        non_negative(self, "gap_gain", "pass_gain", "safety_margin", "obstacle_margin")
+        non_negative(
+            self, "gap_gain", "pass_gain", "safety_margin", "obstacle_margin", "conflict_near"
+        )
 
 
 @dataclass(frozen=True)

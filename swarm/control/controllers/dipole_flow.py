@@ -32,8 +32,9 @@ class DipoleFlowController(PaperDipoleFlowController):
 
     1. peers: non-finite data dropped (always), positions extrapolated by their age;
     2. path term with progress tracking, plus the obstacle repulsion (``F_flow``);
-    3. per peer: eq. (2) with a bounded near field, its attraction removed, plus the gap
-       repulsion, plus the pass-on-the-right term; faded near the goal; summed (``F_dip``);
+    3. per peer: eq. (2) with a bounded near field (the peer's moment weighted by the
+       predicted conflict, ``conflict_gate``), its attraction removed, plus the gap repulsion,
+       plus the pass-on-the-right term; faded near the goal; summed (``F_dip``);
     4. deadlock recovery: a side-step to the right is added to the unit flow while active;
     5. ``F = alpha unit(F_flow) + beta F_dip``; velocity ``speed * F / max(|F|, 1)``;
     6. the safety filter limits every closing speed to what can still be braked.
@@ -143,6 +144,13 @@ class DipoleFlowController(PaperDipoleFlowController):
         p = self.params
         c = p.moment_scale
         ox, oy = self._origin
+        moments = c * vel
+        if p.conflict_gate and len(pos):
+            w = conflict_weights(
+                me.position, self.speed(me) * heading, me.radius, pos, vel, radii,
+                p.conflict_horizon, p.conflict_clearance, p.conflict_near,
+            )  # fmt: skip
+            moments = moments * w[:, None]
         out: FloatArray = pair_force_sum(
             float(me.position[0]),
             float(me.position[1]),
@@ -150,7 +158,7 @@ class DipoleFlowController(PaperDipoleFlowController):
             c * float(me.velocity[1]),
             me.radius,
             pos,
-            c * vel,
+            moments,
             radii,
             vel,
             p.rho,
@@ -277,6 +285,37 @@ class DipoleFlowController(PaperDipoleFlowController):
             p.stopping_certificate,
         )
         return np.array([vx, vy])
+
+
+def conflict_weights(
+    position: FloatArray,
+    v_des: FloatArray,
+    radius: float,
+    pos: FloatArray,
+    vel: FloatArray,
+    radii: FloatArray,
+    horizon: float,
+    clearance: float,
+    near: float,
+) -> FloatArray:
+    """Per peer (K,) in [0, 1]: how much a collision is predicted if the agent drove ``v_des``
+    [m/s] straight on and the peers kept their velocities ``vel`` [m/s] (``conflict_gate``).
+
+    The closest approach within ``horizon`` [s]: ``t* = clamp(-d.u / |u|^2, 0, horizon)`` for
+    the relative position ``d`` and velocity ``u``, miss distance ``|d + u t*|``. Weight 1 when
+    the miss leaves a surface gap below ``clearance`` [m], fading linearly to 0 at twice that;
+    always 1 when the surface gap now is below ``near`` [m].
+    """
+    d = np.asarray(position, dtype=np.float64)[None, :] - pos
+    u = np.asarray(v_des, dtype=np.float64)[None, :] - vel
+    uu = np.einsum("ij,ij->i", u, u)
+    t = np.where(uu > 1e-12, -np.einsum("ij,ij->i", d, u) / np.maximum(uu, 1e-12), 0.0)
+    t = np.clip(t, 0.0, horizon)
+    miss = np.hypot(d[:, 0] + u[:, 0] * t, d[:, 1] + u[:, 1] * t) - radius - radii
+    w = np.clip((2.0 * clearance - miss) / max(clearance, 1e-9), 0.0, 1.0)
+    gap_now = np.hypot(d[:, 0], d[:, 1]) - radius - radii
+    out: FloatArray = np.where(gap_now < near, 1.0, w)
+    return out
 
 
 def _unit(v: FloatArray) -> FloatArray:
