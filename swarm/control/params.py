@@ -171,9 +171,13 @@ class DipoleFlowParams(DipoleParams):
             stop along the velocity, keeps every gap at once (``b_S`` of
             :mod:`swarm.control.safety`) instead of each line of centres on its own.
         shortcut: the path term aims at the farthest waypoint ahead the agent sees (a straight
-            segment free on the map inflated by its radius; the goal first). On since issue 11:
-            an agent pushed aside by a peer drives to its goal from where it is instead of back
-            to the line it left (open crossings and circles; ``docs/method.md``).
+            segment free on the map inflated by its radius; the goal first). It cuts the
+            corners of a path that is not taut (an L-shaped path in the open); off.
+        aim_at_corner: with ``track_progress``, the path term aims at the end of the current
+            segment (the next corner, the goal on the last segment) whenever the agent sees it
+            on the map inflated by its radius, instead of eq. (1)'s return to the segment: an
+            agent pushed aside by a peer drives on from where it is instead of back to the line
+            it left (issue 11: open crossings and circles; ``docs/method.md``).
         wall_age: the obstacle bounds hold the command for the control period plus the age of
             what the agent knows about itself (``AgentState.age``; 0 in lockstep), as the peer
             bounds do with the peers' ages.
@@ -216,7 +220,8 @@ class DipoleFlowParams(DipoleParams):
     stuck_progress: float = 0.3
     recovery_time: float = 2.0
     stopping_certificate: bool = True
-    shortcut: bool = True
+    shortcut: bool = False
+    aim_at_corner: bool = True
     wall_age: bool = True
     conflict_gate: bool = True
     conflict_horizon: float = 3.0

@@ -91,17 +91,22 @@ class DipoleFlowController(PaperDipoleFlowController):
     def path_field(self, me: AgentState) -> FloatArray:
         """The path term (2,) [m]: with ``shortcut``, ``k2`` times the unit vector to the
         farthest waypoint ahead that the agent sees (a straight segment free on the map
-        inflated by its radius, the goal first); otherwise, or when it sees none, eq. (1) of
-        the tracked segments (:meth:`FlowController.path_field`, which also keeps the progress
-        and the terminal rule)."""
+        inflated by its radius, the goal first); with ``aim_at_corner`` (and
+        ``track_progress``), to the end of the current segment when the agent sees it;
+        otherwise, or when it sees none, eq. (1) of the tracked segments
+        (:meth:`FlowController.path_field`, which also keeps the progress and the terminal
+        rule)."""
         base = super().path_field(me)
         p = self.params
-        if not p.shortcut or me.distance_to_goal < p.slow_radius:
+        corner = p.aim_at_corner and p.track_progress
+        if not (p.shortcut or corner) or me.distance_to_goal < p.slow_radius:
             return base
         occ = self._inflated(me.radius)
         ox, oy = self._origin
         px, py = float(me.position[0]), float(me.position[1])
-        for q in self._waypoints[: self.progress : -1]:  # the goal first, down to segment's end
+        i = self.progress
+        ahead = self._waypoints[:i:-1] if p.shortcut else self._waypoints[i + 1 : i + 2]
+        for q in ahead:  # the goal first, down to the segment's end
             dx, dy = float(q[0]) - px, float(q[1]) - py
             n = math.hypot(dx, dy)
             if n > 1e-9 and segment_free(occ, ox, oy, self._res, px, py, float(q[0]), float(q[1])):
