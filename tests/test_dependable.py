@@ -87,9 +87,16 @@ def test_parked_robot_is_hit_without_the_gap_term_and_the_filter() -> None:
 
 # ------------------------------------------------------------------ followers
 def test_follower_is_not_pulled_into_its_leader() -> None:
-    ctrl = make_controller("dipole-flow", path=_Path([[2, 5], [18, 5]]), grid=OPEN)
+    # the conflict gate off in both: a leader at the follower's own velocity is no conflict, so
+    # the gate alone would already silence the pair; this is the test of no_attraction
+    ctrl = make_controller(
+        "dipole-flow", path=_Path([[2, 5], [18, 5]]), grid=OPEN, params={"conflict_gate": False}
+    )
     literal = make_controller(
-        "dipole-flow", path=_Path([[2, 5], [18, 5]]), grid=OPEN, params={"no_attraction": False}
+        "dipole-flow",
+        path=_Path([[2, 5], [18, 5]]),
+        grid=OPEN,
+        params={"no_attraction": False, "conflict_gate": False},
     )
     assert isinstance(ctrl, DipoleFlowController) and isinstance(literal, DipoleFlowController)
     follower = AgentState(
