@@ -107,3 +107,25 @@ def test_ten_agents_cross_the_room_map_without_contact(tmp_path: Path) -> None:
     scenario = load_scenario(_room_scenario(tmp_path, 10))
     res = outcome(scenario)
     assert (res.arrived, res.agent_agent, res.agent_obstacle) == (10, 0, 0)
+
+
+def test_the_grid_cache_follows_the_points_that_decide_the_subdivision(tmp_path: Path) -> None:
+    # A hall of 0.2 m cells with 0.3 m robots: a start 0.35 m from the wall is blocked on the
+    # whole cells, free on the subdivided grid, so the first scenario is subdivided; the same
+    # map with the start in the open is not, and must not inherit the first one's grid.
+    from dataclasses import replace
+
+    from PIL import Image
+
+    occ = np.zeros((40, 60), dtype=bool)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    Image.fromarray(np.where(occ, 0, 255).astype(np.uint8)).save(tmp_path / "hall.png")
+    (tmp_path / "s.toml").write_text(
+        'name = "near-wall"\n[map]\nfile = "hall.png"\nresolution = 0.2\n'
+        '[[agents]]\nid = "a"\nstart = [0.55, 4.0]\ngoal = [6.0, 4.0]\nradius = 0.3\n'
+    )
+    near = load_scenario(tmp_path / "s.toml")
+    assert near.load_grid().resolution < 0.2
+    open_start = scenario_with(near, agents=(replace(near.agents[0], start=(3.0, 4.0)),))
+    assert open_start.load_grid().resolution == 0.2

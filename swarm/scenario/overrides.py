@@ -22,9 +22,12 @@ def scenario_with(scenario: Scenario, **changes: Any) -> Scenario:
     kept when the map stays the same."""
     new = replace(scenario, **changes)
 
-    def key(s: Scenario) -> tuple[Any, ...]:  # the automatic subdivision follows the radii
-        radius = min((a.radius for a in s.agents), default=0.0) if s.subdivide is None else None
-        return (s.map_file, s.resolution, s.subdivide, radius)
+    def key(s: Scenario) -> tuple[Any, ...]:  # the automatic subdivision follows the agents
+        if s.subdivide is not None:
+            return (s.map_file, s.resolution, s.subdivide)
+        radius = min((a.radius for a in s.agents), default=0.0)
+        points = tuple((a.start, a.goal) for a in s.agents)  # swarm.core.grid.subdivision_matters
+        return (s.map_file, s.resolution, None, radius, points)
 
     same_map = key(new) == key(scenario)
     if same_map:
