@@ -103,8 +103,11 @@ def test_the_realtime_clock_starts_once_the_agents_due_are_ready() -> None:
         started = [m.decode(e.payload) for e in events.drain()]
         started = [e for e in started if isinstance(e, m.Event) and e.kind == "started"]
         assert len(started) == 1 and "3 agents ready" in started[0].detail
-        extra = world.record().extra
+        record = world.record()
+        extra = record.extra
         assert 2.0 <= extra["startup_s"] < 3.5
+        at_start = record.trajectories[record.trajectories[:, 0] == 0.0]
+        assert sorted(at_start[:, 1].tolist()) == [0.0, 1.0, 2.0]  # tick 0 recorded once
         assert extra["ticks_answered"]["expected"] > 0
     finally:
         for a in agents:

@@ -490,9 +490,10 @@ class WorldProcess:
             n = len(self.agents)
             self._apply_spawns()
             if len(self.agents) > n:
-                self._broadcast(now)  # tick 0 again, with the newcomers
+                self._broadcast(now, record=False)  # tick 0 again, with the newcomers
 
-    def _broadcast(self, now: float) -> None:
+    def _broadcast(self, now: float, record: bool = True) -> None:
+        """Send the state of this tick and (``record``) add it to the run's record."""
         st = self.world.state()
         flags = np.zeros(len(st.ids), dtype=np.uint8)
         for k, agent_id in enumerate(st.ids):
@@ -511,6 +512,8 @@ class WorldProcess:
         self._states.publish(msg)
         self._tick_wall = now
         self._last_beat = now
+        if not record:
+            return
         if st.ids:  # one block per tick: (t, agent index, x, y, vx, vy) per body
             idx = [self._index.setdefault(agent_id, len(self._index)) for agent_id in st.ids]
             block = np.empty((len(idx), 6))
