@@ -240,13 +240,15 @@ def _border_agents() -> list[AgentSpec]:
     return out
 
 
-@pytest.mark.parametrize("tile_size", [4.0, 1.5])
+@pytest.mark.parametrize("tile_size", [8.0, 4.0, 1.5])
 def test_every_peer_within_the_radius_reaches_the_controller(
     tile_size: float, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """On 4 m tiles (the radius) and 1.5 m tiles (a neighbourhood of many tiles): at every
-    command, every other body within the neighbour radius of the agent is among its peers,
-    in the world's body order; and it is not the whole swarm."""
+    """On 8 m tiles (twice the radius, the default: the agents follow the world's
+    neighbourhood messages, swarm.agent.near), 4 m tiles (the radius: a neighbourhood is too
+    small, the agents follow the tiles) and 1.5 m tiles (a neighbourhood of many tiles): at
+    every command, every other body within the neighbour radius of the agent is among its
+    peers, in the world's body order; and it is not the whole swarm."""
     from swarm.control import registry
 
     # registered for this test only (the CLI help lists every registered controller)
@@ -260,7 +262,18 @@ def test_every_peer_within_the_radius_reaches_the_controller(
         controller=ControllerSpec("tile-spy"),
     )  # fmt: skip
     _Spy.seen.clear()
+    from swarm.agent.near import NearView
+
+    used: list[int] = []
+    ready = NearView.ready
+
+    def counted(self: NearView, now: float, lockstep: bool) -> m.State | None:
+        used.append(1)
+        return ready(self, now, lockstep)
+
+    monkeypatch.setattr(NearView, "ready", counted)
     rec = run_inproc(sc)
+    assert bool(used) == (tile_size == 8.0)  # neighbourhoods where they reach far enough
     radius = DipoleFlowController.params_type().neighbour_radius  # type: ignore[attr-defined]
     traj = rec.trajectories
     ids = rec.agent_ids

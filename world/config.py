@@ -19,7 +19,8 @@ class WorldConfig:
     """Everything the world process needs. Times [s]: ``dt``, ``time_limit`` simulated (``None``
     = serve until stopped); the ``*_timeout`` ones are wall-clock bounds. ``tile_size`` [m] of
     the state tiles (:mod:`world.broadcast`): ``None`` = :meth:`tile_edge`'s default from the
-    neighbour radius, 0 = no tiles (the full state to everyone)."""
+    neighbour radius, 0 = no tiles (the full state to everyone); ``near_band`` [m] of the
+    neighbourhood messages (:meth:`near_edge`)."""
 
     grid: OccupancyGrid
     name: str = keys.DEFAULT_WORLD
@@ -46,6 +47,7 @@ class WorldConfig:
     silence_timeout: float = 5.0
     heartbeat: float = 0.25
     tile_size: float | None = None
+    near_band: float | None = None
 
     @classmethod
     def from_scenario(
@@ -70,6 +72,7 @@ class WorldConfig:
             seed=seed,
             transport=transport,
             tile_size=w.tile_size,
+            near_band=w.near_band,
         )
 
     def tile_edge(self) -> float:
@@ -80,6 +83,15 @@ class WorldConfig:
         if self.tile_size is not None:
             return max(0.0, self.tile_size)
         return 2.0 * controller_radius(self.controller, self.params)
+
+    def near_edge(self) -> float:
+        """The neighbourhood band [m] in force (:mod:`swarm.wire.near`): ``near_band``, or a
+        quarter of the tile size; never more than half of it; 0 without tiles."""
+        tile = self.tile_edge()
+        if tile <= 0:
+            return 0.0
+        band = 0.25 * tile if self.near_band is None else self.near_band
+        return max(0.0, min(band, 0.5 * tile))
 
     @property
     def steps_per_tick(self) -> int:

@@ -119,7 +119,9 @@ class WorldProcess:
         self._last_beat = -math.inf
         self._spawned_wall: float | None = None  # a spawn answered: repeat the tick soon
         self._held = False  # the last poll held the boundary (for the schedule)
-        self._states = StateBroadcast(transport, w, config.grid.origin, config.tile_edge())
+        self._states = StateBroadcast(
+            transport, w, config.grid.origin, config.tile_edge(), config.near_edge()
+        )
         self._rows: list[NDArray[np.float64]] = []
         self._index: dict[str, int] = {}
         self._started_wall = time.monotonic()
@@ -473,6 +475,7 @@ class WorldProcess:
                         realtime_factor=cfg.realtime_factor,
                         tile_size=self._states.tile_size,
                         tile_origin=self._states.origin,
+                        near_band=self._states.near_band,
                     )
                 )
             )

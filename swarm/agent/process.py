@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from swarm.agent.clock import ClockOffset, Pinger
 from swarm.agent.config import AgentConfig
+from swarm.agent.near import NearView
 from swarm.agent.predict import compensate_peers, predict_own
 from swarm.agent.report import report_exit
 from swarm.agent.tiles import TileView
@@ -85,7 +86,8 @@ class AgentProcess:
         self.respawns = 0
         self.ages: list[float] = []  # [s] age of the state each command was computed from
         self.coverage_short = 0  # ticks whose data was older than the tiles' margin covers
-        self._view: TileView | None = None  # the state tiles, once the world told their size
+        self._view: TileView | NearView | None = None  # the state, once the world told how
+        self._geometry: tuple[float, tuple[float, float], float] | None = None
         self._events = (  # its own events and the run's, not every agent's
             transport.subscribe(keys.agent_events_key(w, config.id), capacity=256),
             transport.subscribe(keys.run_events_key(w), capacity=16),
@@ -308,8 +310,13 @@ class AgentProcess:
                  "inflation and loading the compiled planner)")  # fmt: skip
         self._keeper = keeper
         self._controller = keeper.controller
-        if self._view is not None:
-            self._view.set_reach(self._reach(float(self._controller.neighbour_radius)))
+        if self._view is not None and self._reply is not None:
+            reach = self._reach(float(self._controller.neighbour_radius))
+            if isinstance(self._view, NearView) and not self._view.reaches(reach):
+                self._view.close()  # a neighbourhood is too small for this controller
+                self._view = self._new_view(self._reply, reach)
+                self._view.follow(self._start[0], self._start[1], -2)
+            self._view.set_reach(reach)
         self._phase = "run"
         self._last_state_wall = now
         self._poll_run(now)
@@ -371,6 +378,16 @@ class AgentProcess:
         clock, wall = self._world_clock, self.wall()
         if view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now)):
             self._last_state_wall = now
+        elif isinstance(view, NearView) and not view.heard and now - self._last_state_wall > 2.0:
+            # Nothing on the neighbourhood key (a router whose access control predates them?)
+            # while the world is there: follow the tiles instead.
+            log.warning("agent %s: no neighbourhood message in 2 s; following the tiles (does "
+                        "the router allow swarm/*/near/*/*?)", c.id)  # fmt: skip
+            view.close()
+            self._view = view = self._new_view(self._reply, view.reach, near=False)
+            x, y = self._last_position if self._last_position is not None else self._start
+            view.follow(x, y, -2)
+            self._last_state_wall = now
         elif self._last_tick >= 0 and now - self._last_state_wall > c.world_timeout:
             # The token is the world's presence (its DELETE arrives at once); silence alone is
             # only a fallback, with a long timeout: a world on a loaded machine, or holding its
@@ -406,19 +423,33 @@ class AgentProcess:
 
     def _watch_tiles(self, reply: m.SpawnReply) -> None:
         """Follow the state tiles the world's ``reply`` describes, around the start."""
-        c = self.config
-        geometry = (reply.tile_size, reply.tile_origin)
-        if self._view is not None and (self._view.size, self._view.origin) != geometry:
+        geometry = (reply.tile_size, reply.tile_origin, reply.near_band)
+        if self._view is not None and self._geometry != geometry:
             self._view.close()  # a restarted world with other tiles
             self._view = None
         if self._view is None:
             radius = reply.neighbour_radius
             if self._controller is not None:
                 radius = float(self._controller.neighbour_radius)
-            self._view = TileView(self.transport, c.world, c.id, size=reply.tile_size,
-                                  origin=reply.tile_origin, reach=self._reach(radius),
-                                  hysteresis=c.tile_hysteresis, wait=c.tile_wait)  # fmt: skip
+            self._view = self._new_view(reply, self._reach(radius))
+            self._geometry = geometry
         self._view.follow(self._start[0], self._start[1], -2)
+
+    def _new_view(
+        self, reply: m.SpawnReply, reach: float, near: bool = True
+    ) -> TileView | NearView:
+        """The world's neighbourhood key when it sends them, they reach far enough and
+        ``near``  (:mod:`swarm.agent.near`), the tiles otherwise (:mod:`swarm.agent.tiles`)."""
+        c = self.config
+        if near and reply.tile_size > 0 and reply.near_band > 0:
+            near = NearView(self.transport, c.world, c.id, size=reply.tile_size,
+                            origin=reply.tile_origin, band=reply.near_band, reach=reach,
+                            hysteresis=c.tile_hysteresis)  # fmt: skip
+            if near.reaches(reach):
+                return near
+        return TileView(self.transport, c.world, c.id, size=reply.tile_size,
+                        origin=reply.tile_origin, reach=reach, hysteresis=c.tile_hysteresis,
+                        wait=c.tile_wait)  # fmt: skip
 
     def _follow_map(self, position: tuple[float, float]) -> None:
         """Take the world's map changes; replan when one cuts the path (swarm.agent.replan)."""

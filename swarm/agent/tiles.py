@@ -45,7 +45,7 @@ from swarm.wire.tiles import (
     tiles_within,
 )
 
-__all__ = ["LOST_TICKS", "RESTEP", "PeerArrays", "TileView"]
+__all__ = ["LOST_TICKS", "RESTEP", "PeerArrays", "TileView", "decode_shared", "no_peers"]
 
 LOST_TICKS = 10
 """Ticks with states but without the agent's own body before it looks everywhere."""
@@ -69,6 +69,12 @@ class PeerArrays:
     flags: NDArray[np.uint8]
 
 
+def no_peers() -> PeerArrays:
+    """No peer at all."""
+    z = np.zeros((0, 2))
+    return PeerArrays([], z, z, np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.uint8))
+
+
 _SHARED_DECODES: dict[int, tuple[bytes, m.Message]] = {}
 """Messages decoded in this process, by the identity of their bytes: in an agent host the same
 received sample goes to every hosted agent that watches its tile (:mod:`swarm.transport.shared`),
@@ -76,7 +82,8 @@ and a decoded :class:`~swarm.wire.messages.State` is immutable, so it is decoded
 _SHARED_MAX = 256  # one host loop brings at most a tick or two of its tiles
 
 
-def _decode(payload: bytes) -> m.Message:
+def decode_shared(payload: bytes) -> m.Message:
+    """:func:`swarm.wire.messages.decode`, once per received sample in this process."""
     hit = _SHARED_DECODES.get(id(payload))
     if hit is not None and hit[0] is payload:
         return hit[1]
@@ -243,7 +250,7 @@ class TileView:
                 items = items[-_NEWEST:]
             for item in items:
                 try:
-                    msg = _decode(item.payload)
+                    msg = decode_shared(item.payload)
                 except m.MessageError as exc:
                     drops.drop(exc, item.key)
                     continue
@@ -373,8 +380,7 @@ class TileView:
         tile that did not come -- counts once, with its newest data)."""
         parts = [p for p in self.held.values() if t_now - p.time <= timeout and len(p.ids)]
         if not parts:
-            z = np.zeros((0, 2))
-            return PeerArrays([], z, z, np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.uint8))
+            return no_peers()
         counts = [len(p.ids) for p in parts]
         pos = np.concatenate([p.positions for p in parts])
         dx = pos[:, 0] - x

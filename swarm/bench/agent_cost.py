@@ -8,11 +8,12 @@
   measuring session listens on an endpoint of its own, which the agent also connects to, so
   that it hears the agent's commands (peers do not relay).
 * :func:`tick_cost`: one :class:`~swarm.agent.process.AgentProcess` over the in-memory bus, fed
-  the world's tile messages of a crowd with ``neighbours`` peers within its radius, realtime;
-  the CPU time of each :meth:`~swarm.agent.process.AgentProcess.poll` that drives a tick
-  (receive and assemble the tiles, predict, the controller, the command), back to back ("hot")
-  and with a tick period of sleep between ticks, as in a real process ("cold": every tick then
-  starts on cold caches).
+  the world's state messages (:class:`world.broadcast.StateBroadcast`: the neighbourhood
+  messages, or the tiles with ``near_band`` 0) of a crowd with ``neighbours`` peers within its
+  radius, realtime; the CPU time of each :meth:`~swarm.agent.process.AgentProcess.poll` that
+  drives a tick (receive and assemble the tiles, predict, the controller, the command), back
+  to back ("hot") and with a tick period of sleep between ticks, as in a real process
+  ("cold": every tick then starts on cold caches).
 """
 
 from __future__ import annotations
@@ -132,15 +133,18 @@ def _backend() -> str:
     return backend()
 
 
-def tick_cost(neighbours: int = 10, ticks: int = 300, rate: float = 20.0) -> dict[str, Any]:
+def tick_cost(
+    neighbours: int = 10, ticks: int = 300, rate: float = 20.0, near_band: float = 2.0
+) -> dict[str, Any]:
     """Median CPU [ms] per driven tick of one agent with ``neighbours`` peers in reach (module
-    docstring), hot and cold."""
+    docstring), hot and cold; the world's neighbourhood messages with ``near_band`` > 0 (the
+    default world's), its tiles only with 0."""
     from swarm.agent.process import AgentConfig, AgentProcess
     from swarm.core.grid import OccupancyGrid
     from swarm.transport.inproc import InProcBus
     from swarm.wire import keys
     from swarm.wire import messages as m
-    from swarm.wire.tiles import encode_tiles
+    from world.broadcast import StateBroadcast
 
     bus = InProcBus()
     world = bus.endpoint()
@@ -160,7 +164,10 @@ def tick_cost(neighbours: int = 10, ticks: int = 300, rate: float = 20.0) -> dic
     ids = tuple(f"a{i}" for i in range(n))
     vel = rng.uniform(-0.3, 0.3, (n, 2))
     flags = np.full(n, m.FLAG_ACTIVE, dtype=np.uint8)
-    reply = m.SpawnReply("a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0)
+    reply = m.SpawnReply(
+        "a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0, near_band=near_band
+    )
+    states = StateBroadcast(world, "w", (0.0, 0.0), 8.0, near_band)
     for _ in range(100):
         agent.poll()
         for q in spawn.drain():
@@ -172,8 +179,7 @@ def tick_cost(neighbours: int = 10, ticks: int = 300, rate: float = 20.0) -> dic
 
     def drive(k: int) -> float:
         st = m.State(k, k / rate, ids, pos, vel, np.full(n, 0.3), flags, stamp=time.time())
-        for (tx, ty), data in encode_tiles(st, (0.0, 0.0), 8.0):
-            world.publish(keys.state_tile_key("w", tx, ty), data)
+        states.publish(st)
         c0 = time.process_time()
         agent.poll()
         spent = time.process_time() - c0
@@ -190,6 +196,7 @@ def tick_cost(neighbours: int = 10, ticks: int = 300, rate: float = 20.0) -> dic
     agent.close()
     return {
         "neighbours": neighbours,
+        "near_band": near_band,
         "tick_cpu_ms_median_hot": float(np.median(hot[20:]) * 1e3),
         "tick_cpu_ms_median_cold": float(np.median(cold) * 1e3),
         "ticks_answered": answered,

@@ -6,6 +6,9 @@
 ``swarm/<w>/state/<tx>/<ty>``             world -> agents: ``State`` of the bodies in tile
                                           ``(tx, ty)`` (:mod:`swarm.wire.tiles`), each tick
 ``swarm/<w>/state/**``                    everything of the state: the full key and every tile
+``swarm/<w>/near/<tx>/<ty>``              world -> agents: ``State`` of the bodies in the 3 x 3
+                                          tiles around ``(tx, ty)`` (:mod:`swarm.wire.near`),
+                                          each tick, for every tile an agent is near
 ``swarm/<w>/clock``                       world -> all: ``Clock`` (tick, time, tile count)
 ``swarm/<w>/cmd/<id>``                    agent -> world: :class:`~swarm.wire.messages.Command`
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``
@@ -49,6 +52,8 @@ __all__ = [
     "events_key",
     "map_changes_key",
     "map_key",
+    "near_key",
+    "near_wildcard",
     "plan_key",
     "plan_wildcard",
     "relayed_plan_key",
@@ -100,6 +105,16 @@ def state_wildcard(world: str) -> str:
     them apart by :attr:`~swarm.wire.messages.State.tile` (``""`` = full state) and merges the
     tiles of one tick (:mod:`swarm.wire.tiles`)."""
     return f"swarm/{world}/state/**"
+
+
+def near_key(world: str, tx: int, ty: int) -> str:
+    """The neighbourhood message of tile ``(tx, ty)`` of ``world`` (:mod:`swarm.wire.near`)."""
+    return f"swarm/{world}/near/{int(tx)}/{int(ty)}"
+
+
+def near_wildcard(world: str) -> str:
+    """Every neighbourhood message of ``world``."""
+    return f"swarm/{world}/near/*/*"
 
 
 def clock_key(world: str) -> str:

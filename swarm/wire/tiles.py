@@ -23,6 +23,7 @@ while anyone subscribes to that key.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import msgpack
@@ -135,13 +136,18 @@ def tiles_within(px: float, py: float, radius: float, origin: tuple[float, float
 
 
 def encode_tiles(
-    state: State, origin: tuple[float, float], size: float
-) -> list[tuple[TileId, bytes]]:
+    state: State,
+    origin: tuple[float, float],
+    size: float,
+    wanted: Callable[[TileId], bool] | None = None,
+) -> list[tuple[TileId, bytes | None]]:
     """The wire bytes of one :class:`State` per non-empty tile of the full ``state`` (its
     ``tile``, ``tiles``, ``near`` and ``order`` set as the module docstring says; ``tick``,
     ``time``, ``stamp`` and ``vmax`` as in ``state``), tiles in ascending ``(tx, ty)`` order and
     bodies within a tile in the body order. Decodes to what
-    :func:`swarm.wire.messages.encode` of the same :class:`State` would give."""
+    :func:`swarm.wire.messages.encode` of the same :class:`State` would give. A tile that
+    ``wanted`` (when given) says nobody receives is listed with ``None`` instead of bytes (it
+    still counts in ``tiles`` and the ``near`` masks)."""
     n = len(state.ids)
     if n == 0:
         return []
@@ -159,10 +165,13 @@ def encode_tiles(
     flags = np.ascontiguousarray(state.flags[rows], dtype="<u1").tobytes()
     ids = [state.ids[i] for i in rows]
     total = len(starts)
-    out: list[tuple[TileId, bytes]] = []
+    out: list[tuple[TileId, bytes | None]] = []
     for k in range(total):
         a, b = int(starts[k]), int(ends[k])
         tile = (int(distinct[k, 0]), int(distinct[k, 1]))
+        if wanted is not None and not wanted(tile):
+            out.append((tile, None))
+            continue
         d: dict[str, Any] = {
             "v": PROTOCOL_VERSION, "t": State.TAG, "tick": state.tick, "time": state.time,
             "ids": ids[a:b], "positions": pos[16 * a : 16 * b],

@@ -1,0 +1,288 @@
+"""What an agent receives of the world's state when the world sends neighbourhoods: one key.
+
+The world publishes, per tile an agent is near, the bodies of the 3 x 3 tiles around it in one
+message (:mod:`swarm.wire.near`). :class:`NearView` follows the neighbourhood key of the tile
+the agent is in, with hysteresis: it keeps its tile ``C`` while the agent's centre is within
+``hysteresis`` of ``C``'s square (max-norm), then subscribes to the tile it is in and lets ``C``
+go once the new key has brought a message with the agent's body (the world sends ``C`` until the
+agent is ``band`` from it, so nothing is missed during the hand-over). Each message holds the
+agent's whole neighbourhood, so a tick is ready as soon as one message with the agent's body
+came: no assembling, no waiting for the other parts of a tick, one wake-up per tick.
+
+Every body within ``size - hysteresis`` of the agent is in the message it drives from
+(:meth:`covered`); an agent that needs farther (a controller with a larger neighbour radius)
+follows the tiles instead (:class:`swarm.agent.tiles.TileView`, :meth:`NearView.reaches`). If
+its own body is not in what it receives for :data:`~swarm.agent.tiles.LOST_TICKS` ticks (it
+moved beyond the band while starved), it subscribes to every neighbourhood until it finds
+itself again.
+
+The interface is :class:`~swarm.agent.tiles.TileView`'s, so the agent drives either the same
+way; peers are handed out in the world's body order.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from swarm.agent.tiles import LOST_TICKS, PeerArrays, decode_shared, no_peers
+from swarm.transport.base import Subscription, Transport
+from swarm.wire import keys
+from swarm.wire import messages as m
+from swarm.wire.near import parse_near
+from swarm.wire.tiles import TileId, tile_of
+
+__all__ = ["NearView"]
+
+_NEWEST = 2  # messages decoded per subscription and receive (older ticks are superseded)
+
+
+class NearView:
+    """The neighbourhood key around one agent (see the module docstring).
+
+    Args:
+        transport: the agent's transport.
+        world: the world's name.
+        agent_id: the agent's id.
+        size: tile edge [m] (> 0).
+        origin: tile origin [m, world frame].
+        band: the world's neighbourhood band [m] (> 0).
+        reach: how far around itself [m] the agent needs its peers.
+        hysteresis: keep the tile while within this distance [m] of it (at most half the band).
+    """
+
+    def __init__(
+        self,
+        transport: Transport,
+        world: str,
+        agent_id: str,
+        *,
+        size: float,
+        origin: tuple[float, float],
+        band: float,
+        reach: float,
+        hysteresis: float = 1.0,
+    ) -> None:
+        if size <= 0 or band <= 0:
+            raise ValueError("a NearView needs tiles and a neighbourhood band")
+        self.transport = transport
+        self.world = world
+        self.agent_id = agent_id
+        self.size = size
+        self.origin = origin
+        self.band = band
+        self.reach = reach
+        self.hysteresis = min(hysteresis, 0.5 * band)
+        self.subs: dict[TileId, Subscription] = {}
+        self.current: TileId | None = None  # the tile driven from
+        self.pending: TileId | None = None  # the tile being handed over to
+        self.changes = 0  # subscriptions made or ended
+        self.foreign = False  # (only a full state tells; kept for the agent's interface)
+        self.held: m.State | None = None  # the message the peers come from
+        self._own: dict[int, m.State] = {}  # tick -> a message with our body
+        self._from: dict[int, TileId] = {}  # tick -> the tile that message came on
+        self._newest = -1
+        self._done = -1
+        self._all: Subscription | None = None
+        self._closed_traffic = [0, 0]
+        self.heard = False  # any neighbourhood message came
+
+    # ------------------------------------------------------------------ subscriptions
+    def reaches(self, reach: float) -> bool:
+        """Whether the neighbourhoods hold every body within ``reach`` [m] of the agent."""
+        return reach <= self.size - self.hysteresis
+
+    def follow(self, x: float, y: float, tick: int) -> None:
+        """Keep the tile while ``(x, y)`` [m] is within the hysteresis of it; otherwise also
+        subscribe to the tile of ``(x, y)`` (``tick``: unused, the interface's)."""
+        del tick
+        here = tile_of(x, y, self.origin, self.size)
+        if self.current is None:
+            self.current = here
+        elif here != self.current and self.outside(x, y, self.current) <= self.hysteresis:
+            return
+        if here != self.current:
+            self.pending = here
+        if here not in self.subs:
+            self.subs[here] = self.transport.subscribe(
+                keys.near_key(self.world, here[0], here[1]), capacity=4
+            )
+            self.changes += 1
+
+    def outside(self, x: float, y: float, tile: TileId) -> float:
+        """How far [m, max-norm] ``(x, y)`` is outside ``tile``'s square (0 inside)."""
+        x0 = self.origin[0] + tile[0] * self.size
+        y0 = self.origin[1] + tile[1] * self.size
+        return max(x0 - x, x - (x0 + self.size), y0 - y, y - (y0 + self.size), 0.0)
+
+    def set_reach(self, reach: float) -> None:
+        """Need peers within ``reach`` [m] (:meth:`reaches` tells whether this view can)."""
+        self.reach = reach
+
+    def _switch(self, tile: TileId) -> None:
+        """Drive from ``tile`` now; let every other tile go."""
+        self.current = tile
+        self.pending = None
+        for other in [t for t in self.subs if t != tile]:
+            self._count_closed(self.subs.pop(other))
+            self.changes += 1
+
+    def _count_closed(self, sub: Subscription) -> None:
+        n, b = sub.traffic()
+        self._closed_traffic[0] += n
+        self._closed_traffic[1] += b
+        sub.close()
+
+    def _look_everywhere(self, on: bool) -> None:
+        if on and self._all is None:
+            self._all = self.transport.subscribe(keys.near_wildcard(self.world), 64)
+        elif not on and self._all is not None:
+            self._count_closed(self._all)
+            self._all = None
+
+    def traffic(self) -> tuple[int, int]:
+        """``(messages, bytes)`` of state received so far, on every subscription ever held."""
+        n, b = self._closed_traffic
+        for _tile, sub in self._subscriptions():
+            dn, db = sub.traffic()
+            n += dn
+            b += db
+        return n, b
+
+    def _subscriptions(self) -> list[tuple[TileId | None, Subscription]]:
+        out: list[tuple[TileId | None, Subscription]] = list(self.subs.items())
+        if self._all is not None:
+            out.append((None, self._all))
+        return out
+
+    def close(self) -> None:
+        """End every subscription."""
+        for tile in list(self.subs):
+            self._count_closed(self.subs.pop(tile))
+        self._look_everywhere(False)
+
+    # ------------------------------------------------------------------ receiving
+    def receive(
+        self,
+        drops: m.DropCounter,
+        now: float,
+        stamped: Callable[[float], None] | None = None,
+    ) -> bool:
+        """Take in what was received (the newest messages of each key); ``True`` if any state
+        came. ``stamped`` is called with the world's wall stamp of every state taken in."""
+        del now
+        got = False
+        for tile, sub in self._subscriptions():
+            items = sub.drain()
+            if not items:
+                continue
+            if tile is not None:
+                items = items[-_NEWEST:]
+            for item in items:
+                try:
+                    msg = decode_shared(item.payload)
+                except m.MessageError as exc:
+                    drops.drop(exc, item.key)
+                    continue
+                if not isinstance(msg, m.State):
+                    drops.drop(m.MessageError("type", f"{msg.TAG} on a state key"), item.key)
+                    continue
+                got = self.heard = True
+                if stamped is not None and msg.stamp > 0:
+                    stamped(msg.stamp)
+                self._offer(msg, tile)
+        return got
+
+    def _offer(self, msg: m.State, tile: TileId | None) -> None:
+        if msg.tick <= self._done:
+            return
+        self._newest = max(self._newest, msg.tick)
+        if self.agent_id not in msg.ids:
+            return
+        if msg.tick in self._own and (tile is None or tile != self.pending):
+            return  # the tick is here already (the tile being handed over to wins)
+        if tile is None:  # looking everywhere: one of ours, if it is (then it counts as such)
+            found = parse_near(msg.tile)
+            tile = found if found in self.subs else None
+        self._own[msg.tick] = msg
+        if tile is not None:
+            self._from[msg.tick] = tile
+
+    def discard(self) -> None:
+        """Drop what was received and not taken in yet (sent before the world went)."""
+        for _tile, sub in self._subscriptions():
+            sub.drain()
+        self.foreign = False
+
+    def forget(self) -> None:
+        """Drop every tick received and every peer (the world restarted: ticks begin anew)."""
+        self.foreign = False
+        self._own.clear()
+        self._from.clear()
+        self.held = None
+        self._done = -1
+        self._newest = -1
+
+    def ready(self, now: float, lockstep: bool) -> m.State | None:
+        """The newest message with the agent's body not driven yet (it holds the whole
+        neighbourhood); ``None`` while none came."""
+        del now, lockstep
+        if not self._own:
+            if self._newest - self._done >= LOST_TICKS:
+                self._look_everywhere(True)
+            return None
+        k = max(self._own)
+        own = self._own[k]
+        came = self._from.get(k)
+        self._own.clear()
+        self._from.clear()
+        self._done = k
+        self.held = own
+        self._look_everywhere(False)
+        if came is not None and came != self.current and came in self.subs:
+            self._switch(came)  # the new tile brought our body: the hand-over is done
+        return own
+
+    def next_deadline(self, lockstep: bool) -> float:
+        """Nothing waits for parts: a message is a whole tick (``inf``)."""
+        del lockstep
+        return math.inf
+
+    def peers(self, t_now: float, timeout: float, x: float, y: float) -> PeerArrays:
+        """The bodies of the held message other than the agent's own, within ``reach`` of
+        ``(x, y)`` [m], if the message is at most ``timeout`` [s] older than ``t_now`` [s,
+        simulated], in the world's body order."""
+        p = self.held
+        if p is None or t_now - p.time > timeout or not len(p.ids):
+            return no_peers()
+        dx = p.positions[:, 0] - x
+        dy = p.positions[:, 1] - y
+        close = np.flatnonzero(dx * dx + dy * dy <= self.reach * self.reach)
+        keep = close[np.argsort(p.order[close], kind="stable")]
+        ids = [p.ids[r] for r in keep.tolist()]
+        if self.agent_id in ids:
+            k = ids.index(self.agent_id)
+            del ids[k]
+            keep = np.concatenate([keep[:k], keep[k + 1 :]])
+        times = np.full(len(keep), p.time)
+        return PeerArrays(
+            ids, p.positions[keep], p.velocities[keep], p.radii[keep], times, p.flags[keep]
+        )
+
+    def covers(self, x: float, y: float, need: float) -> bool:
+        """Whether every body within ``need`` [m] of ``(x, y)`` is in the neighbourhood driven
+        from (it cannot grow: :meth:`reaches`)."""
+        return self.covered(x, y) >= need
+
+    def covered(self, x: float, y: float) -> float:
+        """Distance [m] from ``(x, y)`` to the edge of the 3 x 3 tiles of the message the
+        peers come from (0 without one)."""
+        tile = parse_near(self.held.tile) if self.held is not None else None
+        if tile is None:
+            return 0.0
+        x0 = self.origin[0] + (tile[0] - 1) * self.size
+        y0 = self.origin[1] + (tile[1] - 1) * self.size
+        edge = 3.0 * self.size
+        return max(0.0, min(x - x0, x0 + edge - x, y - y0, y0 + edge - y))

@@ -1,0 +1,138 @@
+"""Neighbourhood messages: each agent's whole neighbourhood in one message per tick.
+
+The tiles of :mod:`swarm.wire.tiles` bound what an agent receives by the bodies around it, but an
+agent still takes 4-9 tile messages a tick (each a wake-up of its process, a decode, a part to
+assemble and wait for). On a machine where many agent processes share few cores that per-message
+cost is most of an agent's CPU. So the world also publishes, for every tile ``T = (tx, ty)`` that
+has an agent's body within :attr:`band` of its square, one *neighbourhood* message on
+``swarm/<w>/near/<tx>/<ty>`` (:func:`swarm.wire.keys.near_key`): a
+:class:`~swarm.wire.messages.State` of every body in the 3 x 3 block of tiles centred on ``T``
+(``tile`` = ``"near/tx/ty"``, ``tiles`` = how many neighbourhood messages the tick has, ``near``
+0, bodies in ascending tile order and in the body order within a tile; ``order`` says each
+body's place in the world's body order).
+
+An agent whose centre lies in ``T`` grown by ``h <= band / 2`` (max-norm) receives from
+``T``'s message every body within ``size - h`` of itself: with the default tile size (twice the
+neighbour radius) that is more than its neighbour radius plus the margin it keeps for the age of
+its data. It follows one key and changes it with hysteresis (:class:`swarm.agent.near.NearView`):
+once it is more than ``h`` outside ``T`` it subscribes to the tile it is in and lets ``T`` go
+when the new key has brought its body; the world keeps publishing ``T`` while the agent is within
+``band`` of it, so the hand-over has ``(band - h) / speed`` seconds to complete.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgpack
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm.wire.messages import FLAG_MOVER, PROTOCOL_VERSION, State
+from swarm.wire.tiles import TileId, tile_name, tiles_of
+
+__all__ = ["NEAR_PREFIX", "encode_near", "near_name", "near_tiles", "parse_near"]
+
+NEAR_PREFIX = "near/"
+""":attr:`State.tile` of a neighbourhood message is ``NEAR_PREFIX + "tx/ty"``."""
+
+
+def near_name(tile: TileId) -> str:
+    """``"near/tx/ty"``: :attr:`State.tile` of the neighbourhood message of ``tile``."""
+    return NEAR_PREFIX + tile_name(tile)
+
+
+def parse_near(name: str) -> TileId | None:
+    """The tile of a neighbourhood message's ``tile`` field, or ``None`` for anything else."""
+    if not name.startswith(NEAR_PREFIX):
+        return None
+    parts = name[len(NEAR_PREFIX) :].split("/")
+    if len(parts) != 2:
+        return None
+    try:
+        return (int(parts[0]), int(parts[1]))
+    except ValueError:
+        return None
+
+
+def near_tiles(
+    positions: NDArray[np.float64], origin: tuple[float, float], size: float, band: float
+) -> NDArray[np.int64]:
+    """The distinct tiles (T, 2), ascending, whose square grown by ``band`` [m] (max-norm) holds
+    one of ``positions`` (N, 2) [m]: the tiles whose neighbourhood message is published."""
+    if len(positions) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    t = tiles_of(positions, origin, size)
+    o = np.asarray(origin, dtype=np.float64)
+    frac = positions - o - t * size  # [0, size) within the own tile
+    out = [t]
+    for axis in (0, 1):
+        for step, near in ((-1, frac[:, axis] <= band), (1, frac[:, axis] >= size - band)):
+            if near.any():
+                moved = t[near].copy()
+                moved[:, axis] += step
+                out.append(moved)
+    # corners: a body near two borders is near the diagonal tile as well
+    for sx, nx in ((-1, frac[:, 0] <= band), (1, frac[:, 0] >= size - band)):
+        for sy, ny in ((-1, frac[:, 1] <= band), (1, frac[:, 1] >= size - band)):
+            both = nx & ny
+            if both.any():
+                moved = t[both].copy()
+                moved[:, 0] += sx
+                moved[:, 1] += sy
+                out.append(moved)
+    every = np.concatenate(out)
+    distinct: NDArray[np.int64] = np.unique(every, axis=0)
+    return distinct
+
+
+def encode_near(
+    state: State, origin: tuple[float, float], size: float, band: float
+) -> list[tuple[TileId, bytes]]:
+    """The wire bytes of the neighbourhood message of every tile within ``band`` [m] of an
+    agent's body in the full ``state`` (people, ``FLAG_MOVER``, subscribe to nothing), in
+    ascending tile order (module docstring). Decodes to :class:`State` messages whose bodies
+    are those of :func:`swarm.wire.tiles.encode_tiles` of the 3 x 3 tiles around each."""
+    n = len(state.ids)
+    if n == 0 or size <= 0:
+        return []
+    agents = (state.flags & FLAG_MOVER) == 0
+    centres = near_tiles(state.positions[agents], origin, size, band)
+    if len(centres) == 0:
+        return []
+    t = tiles_of(state.positions, origin, size)
+    rows = np.lexsort((t[:, 1], t[:, 0]))  # stable: body order within a tile
+    ts = t[rows]
+    lo = np.minimum(ts.min(axis=0), centres.min(axis=0)) - 1
+    width = int(max(ts[:, 1].max(), centres[:, 1].max()) - lo[1]) + 3
+    codes = (ts[:, 0] - lo[0]) * width + (ts[:, 1] - lo[1])  # ascending, as rows are sorted
+    cx = centres[:, 0] - lo[0]
+    cy = centres[:, 1] - lo[1]
+    spans = []  # per column dx: the rows of tiles (cx + dx, cy - 1 .. cy + 1), contiguous
+    for dx in (-1, 0, 1):
+        first = np.searchsorted(codes, (cx + dx) * width + cy - 1, side="left")
+        last = np.searchsorted(codes, (cx + dx) * width + cy + 1, side="right")
+        spans.append((first, last))
+    order = np.asarray(state.order, dtype="<u4")[rows].tobytes()
+    pos = np.ascontiguousarray(state.positions[rows], dtype="<f8").tobytes()
+    vel = np.ascontiguousarray(state.velocities[rows], dtype="<f8").tobytes()
+    rad = np.ascontiguousarray(state.radii[rows], dtype="<f8").tobytes()
+    flags = np.ascontiguousarray(state.flags[rows], dtype="<u1").tobytes()
+    ids = [state.ids[i] for i in rows]
+    total = len(centres)
+    out: list[tuple[TileId, bytes]] = []
+    for k in range(total):
+        parts = [(int(a[k]), int(b[k])) for a, b in spans if b[k] > a[k]]
+        tile = (int(centres[k, 0]), int(centres[k, 1]))
+        d: dict[str, Any] = {
+            "v": PROTOCOL_VERSION, "t": State.TAG, "tick": state.tick, "time": state.time,
+            "ids": [i for a, b in parts for i in ids[a:b]],
+            "positions": b"".join(pos[16 * a : 16 * b] for a, b in parts),
+            "velocities": b"".join(vel[16 * a : 16 * b] for a, b in parts),
+            "radii": b"".join(rad[8 * a : 8 * b] for a, b in parts),
+            "flags": b"".join(flags[a:b] for a, b in parts),
+            "tile": near_name(tile), "stamp": state.stamp, "tiles": total, "near": 0,
+            "order": b"".join(order[4 * a : 4 * b] for a, b in parts), "vmax": state.vmax,
+        }  # fmt: skip
+        out.append((tile, msgpack.packb(d, use_bin_type=True)))
+    return out

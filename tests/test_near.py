@@ -1,0 +1,235 @@
+"""Neighbourhood messages: one message per agent and tick holding everything around it.
+
+The guarantees under test: the world's neighbourhood message of tile T holds exactly the bodies
+of the 3 x 3 tiles around T and goes out for exactly the tiles an agent is within the band of;
+an agent following its key (:class:`swarm.agent.near.NearView`) is ready every tick from one
+message, hands over to the next tile without missing a tick, does not churn on a border, and is
+given every peer within its reach; the world sends a tile's own message only to someone who
+subscribes to it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm.agent.near import NearView
+from swarm.transport.inproc import InProcBus
+from swarm.wire import keys
+from swarm.wire import messages as m
+from swarm.wire import near as nr
+from swarm.wire import tiles as t
+from world.broadcast import StateBroadcast
+
+ORIGIN = (0.0, 0.0)
+
+
+def _state(n: int, span: float, seed: int, tick: int = 7) -> m.State:
+    rng = np.random.default_rng(seed)
+    flags = np.full(n, m.FLAG_ACTIVE, dtype=np.uint8)
+    flags[rng.random(n) < 0.2] |= m.FLAG_MOVER  # a few people
+    return m.State(tick, tick * 0.05, tuple(f"b{i}" for i in range(n)),
+                   rng.uniform(-span, span, (n, 2)), rng.normal(size=(n, 2)),
+                   rng.uniform(0.2, 0.4, n), flags, stamp=3.0, vmax=1.5)  # fmt: skip
+
+
+def _outside(x: float, y: float, tile: tuple[int, int], size: float) -> float:
+    x0, y0 = tile[0] * size, tile[1] * size
+    return max(x0 - x, x - (x0 + size), y0 - y, y - (y0 + size), 0.0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_each_message_holds_the_3x3_tiles_and_goes_out_where_an_agent_is_near(seed: int) -> None:
+    size, band = 8.0, 2.0
+    full = _state(120, 30.0, seed)
+    parts = {tile: m.decode(data) for tile, data in nr.encode_near(full, ORIGIN, size, band)}
+    # published for exactly the tiles whose square grown by the band holds an agent (people
+    # need no neighbourhood), checked by brute force over every tile around the bodies
+    agents = [i for i in range(120) if not full.flags[i] & m.FLAG_MOVER]
+    want = set()
+    for tx in range(-6, 6):
+        for ty in range(-6, 6):
+            if any(_outside(*full.positions[i], (tx, ty), size) <= band for i in agents):
+                want.add((tx, ty))
+    assert set(parts) == want
+    tiles_of = t.tiles_of(full.positions, ORIGIN, size)
+    for tile, msg in parts.items():
+        assert isinstance(msg, m.State)
+        assert nr.parse_near(msg.tile) == tile and msg.tiles == len(parts)
+        assert (msg.tick, msg.time, msg.stamp, msg.vmax) == (7, full.time, 3.0, 1.5)
+        dx, dy = np.abs(tiles_of[:, 0] - tile[0]), np.abs(tiles_of[:, 1] - tile[1])
+        block = np.flatnonzero((dx <= 1) & (dy <= 1)).tolist()
+        assert sorted(msg.order.tolist()) == block  # every body of the block, once
+        for j, i in enumerate(msg.order.tolist()):  # each with its own data
+            assert msg.ids[j] == full.ids[i]
+            assert np.array_equal(msg.positions[j], full.positions[i])
+            assert np.array_equal(msg.velocities[j], full.velocities[i])
+            assert msg.radii[j] == full.radii[i] and msg.flags[j] == full.flags[i]
+
+
+def test_near_keys_and_names() -> None:
+    from swarm.transport.base import key_matches
+
+    assert keys.near_key("w", -2, 5) == "swarm/w/near/-2/5"
+    assert key_matches(keys.near_wildcard("w"), keys.near_key("w", 3, 4))
+    assert not key_matches(keys.state_wildcard("w"), keys.near_key("w", 3, 4))
+    assert nr.parse_near(nr.near_name((3, -4))) == (3, -4)
+    assert nr.parse_near("3/4") is None and nr.parse_near("near/a/b") is None
+
+
+def _world(bus: InProcBus, band: float = 2.0) -> StateBroadcast:
+    return StateBroadcast(bus.endpoint(), "w", ORIGIN, 8.0, band)
+
+
+def _tick(k: int, me: tuple[float, float], others: np.ndarray) -> m.State:
+    pos = np.vstack([me, others])
+    n = len(pos)
+    return m.State(k, k * 0.05, ("me", *[f"p{i}" for i in range(n - 1)]), pos,
+                   np.zeros((n, 2)), np.full(n, 0.3),
+                   np.full(n, m.FLAG_ACTIVE, dtype=np.uint8))  # fmt: skip
+
+
+def test_an_agent_crossing_tiles_is_ready_every_tick_and_sees_every_peer_in_reach() -> None:
+    """An agent drives across four tiles (through a corner, then back along a border) among
+    a crowd: every tick is ready from the messages of that tick, every body within the reach
+    is among its peers, and it holds at most two subscriptions (one during a hand-over)."""
+    bus = InProcBus()
+    world = _world(bus)
+    view = NearView(bus.endpoint(), "w", "me", size=8.0, origin=ORIGIN, band=2.0, reach=6.0)
+    drops = m.DropCounter("t")
+    rng = np.random.default_rng(3)
+    crowd = rng.uniform(-4.0, 28.0, (150, 2))
+    path = [(2.0 + 0.06 * k, 2.0 + 0.06 * k) for k in range(300)]  # through (8, 8), (16, 16)
+    path += [(20.0 - 0.05 * k, 16.0 + 0.3 * math.sin(0.2 * k)) for k in range(300)]
+    view.follow(*path[0], -2)
+    most = 0
+    for k, me in enumerate(path, start=1):
+        st = _tick(k, me, crowd)
+        world.publish(st)
+        view.receive(drops, 0.0)
+        own = view.ready(0.0, lockstep=False)
+        assert own is not None and own.tick == k, k
+        peers = view.peers(st.time, 1.0, *me)
+        near = {f"p{i}" for i, p in enumerate(crowd) if math.dist(p, me) <= 6.0}
+        assert near == set(peers.ids), (k, near ^ set(peers.ids))
+        assert list(peers.ids) == sorted(peers.ids, key=lambda s: int(s[1:]))  # body order
+        assert view.covers(*me, 6.0)
+        view.follow(*me, k)
+        most = max(most, len(view.subs))
+    assert most == 2
+    assert drops.total == 0
+
+
+def test_a_border_agent_does_not_churn() -> None:
+    bus = InProcBus()
+    world = _world(bus)
+    view = NearView(bus.endpoint(), "w", "me", size=8.0, origin=ORIGIN, band=2.0, reach=6.0,
+                    hysteresis=1.0)  # fmt: skip
+    drops = m.DropCounter("t")
+    view.follow(16.0, 16.0, -2)
+    for k in range(1, 400):  # wobbling 0.8 m around a tile corner
+        me = (16.0 + 0.8 * math.sin(0.3 * k), 16.0 + 0.8 * math.cos(0.3 * k))
+        world.publish(_tick(k, me, np.zeros((0, 2))))
+        view.receive(drops, 0.0)
+        assert view.ready(0.0, lockstep=False) is not None
+        view.follow(*me, k)
+    assert view.changes == 1 and len(view.subs) == 1
+    x0, y0 = me
+    for k in range(400, 440):  # a real move (to 16.2, 11.2) does hand over
+        f = (k - 399) / 40
+        me = (x0 + (16.2 - x0) * f, y0 + (11.2 - y0) * f)
+        world.publish(_tick(k, me, np.zeros((0, 2))))
+        view.receive(drops, 0.0)
+        assert view.ready(0.0, lockstep=False) is not None
+        view.follow(*me, k)
+    assert view.current == (2, 1) and len(view.subs) == 1 and view.changes == 3
+
+
+def test_an_agent_that_lost_its_tile_looks_everywhere_and_finds_itself() -> None:
+    """A starved agent that moved far beyond the band of its tile gets no message with its
+    body; after LOST_TICKS ticks it takes every neighbourhood, finds itself, and follows its
+    new tile."""
+    from swarm.agent.tiles import LOST_TICKS
+
+    bus = InProcBus()
+    world = _world(bus)
+    view = NearView(bus.endpoint(), "w", "me", size=8.0, origin=ORIGIN, band=2.0, reach=6.0)
+    drops = m.DropCounter("t")
+    others = np.array([[3.0, 3.0]])  # keeps tile (0, 0) published
+    view.follow(2.0, 2.0, -2)
+    world.publish(_tick(1, (2.0, 2.0), others))
+    view.receive(drops, 0.0)
+    assert view.ready(0.0, lockstep=False) is not None
+    k = 2
+    while view.ready(0.0, lockstep=False) is None:  # it is at (40, 40) now
+        world.publish(_tick(k, (40.0, 40.0), others))
+        view.receive(drops, 0.0)
+        k += 1
+        assert k < LOST_TICKS + 5
+    view.follow(40.0, 40.0, k)
+    world.publish(_tick(k, (40.0, 40.0), others))
+    view.receive(drops, 0.0)
+    own = view.ready(0.0, lockstep=False)
+    assert own is not None and own.tick == k and nr.parse_near(own.tile) == (5, 5)
+    assert set(view.subs) == {(5, 5)}
+
+
+def test_the_world_sends_a_tile_only_to_whoever_subscribes_to_it() -> None:
+    bus = InProcBus()
+    world = _world(bus)
+    listener = bus.endpoint()
+    st = _state(40, 20.0, 1)
+    nonempty = {tuple(x) for x in t.tiles_of(st.positions, ORIGIN, 8.0).tolist()}
+    every = listener.subscribe(keys.state_tiles_wildcard("w"), capacity=256)
+    world.publish(st)
+    assert len(every.drain()) == len(nonempty) == world.tiles  # an observer has every tile
+    every.close()
+    one = sorted(nonempty)[0]
+    only = listener.subscribe(keys.state_tile_key("w", *one), capacity=16)
+    world.publish(st)
+    got = [m.decode(x.payload) for x in only.drain()]
+    assert [g.tile for g in got if isinstance(g, m.State)] == [t.tile_name(one)]
+    assert isinstance(got[0], m.State) and got[0].tiles == len(nonempty)  # still the count
+    # the tiles nobody subscribes to are not sent: only the neighbourhoods and this one
+    sent = world.sent
+    assert sent == len(nr.encode_near(st, ORIGIN, 8.0, 2.0)) + 1
+
+
+def test_an_agent_that_hears_no_neighbourhood_follows_the_tiles() -> None:
+    """A world that says it sends neighbourhoods, but none arrive (a router whose access
+    control predates them): after 2 s with the world there, the agent follows the tiles and
+    drives."""
+    from swarm.agent.process import AgentConfig, AgentProcess
+    from swarm.agent.tiles import TileView
+    from swarm.core.grid import OccupancyGrid
+
+    bus = InProcBus()
+    world = bus.endpoint()
+    spawn = world.serve(keys.spawn_key("w"))
+    maps = world.serve(keys.map_key("w"))
+    cmds = world.subscribe(keys.cmd_wildcard("w"), capacity=64)
+    token = world.declare_token(keys.world_alive_key("w"))
+    grid = OccupancyGrid(np.zeros((200, 200), dtype=bool), resolution=0.1, source="open 20 m")
+    now = [0.0]
+    agent = AgentProcess(AgentConfig("me", (4.0, 4.0), (12.0, 4.0), world="w"), bus.endpoint(),
+                         clock=lambda: now[0])  # fmt: skip
+    reply = m.SpawnReply("me", True, mode="lockstep", tile_size=8.0, near_band=2.0)
+    tiles_only = StateBroadcast(world, "w", ORIGIN, 8.0, 0.0)
+    answered: list[int] = []
+    for k in range(200):
+        now[0] = 0.05 * k
+        for q in spawn.drain():
+            q.reply(m.encode(reply))
+        for q in maps.drain():
+            q.reply(m.encode(m.MapData.from_grid(grid)))
+        tiles_only.publish(_tick(k, (4.0, 4.0), np.array([[6.0, 4.0]])))
+        agent.poll()
+        answered += [c.tick for c in map(m.decode, (x.payload for x in cmds.drain()))
+                     if isinstance(c, m.Command)]  # fmt: skip
+    assert isinstance(agent._view, TileView)
+    assert answered and max(answered) > 150  # it drives from the tiles
+    agent.close()
+    token.undeclare()
+
