@@ -232,4 +232,3 @@ def test_an_agent_that_hears_no_neighbourhood_follows_the_tiles() -> None:
     assert answered and max(answered) > 150  # it drives from the tiles
     agent.close()
     token.undeclare()
-
