@@ -27,6 +27,7 @@ class WorldAgent:
     answered: int = -1  # last tick answered
     velocity: tuple[float, float] = (0.0, 0.0)
     last_wall: float = math.nan  # wall time of the last command
+    until: float = 0.0  # [s, simulated] hold the last command up to then (0: no bound)
     token_seen: bool = False
     arrival_time: float | None = None
     end_time: float | None = None  # when its status became final [s, simulated]

@@ -442,11 +442,11 @@ class AgentProcess:
         ``near``  (:mod:`swarm.agent.near`), the tiles otherwise (:mod:`swarm.agent.tiles`)."""
         c = self.config
         if near and reply.tile_size > 0 and reply.near_band > 0:
-            near = NearView(self.transport, c.world, c.id, size=reply.tile_size,
+            view = NearView(self.transport, c.world, c.id, size=reply.tile_size,
                             origin=reply.tile_origin, band=reply.near_band, reach=reach,
                             hysteresis=c.tile_hysteresis)  # fmt: skip
-            if near.reaches(reach):
-                return near
+            if view.reaches(reach):
+                return view
         return TileView(self.transport, c.world, c.id, size=reply.tile_size,
                         origin=reply.tile_origin, reach=reach, hysteresis=c.tile_hysteresis,
                         wait=c.tile_wait)  # fmt: skip
@@ -535,16 +535,24 @@ class AgentProcess:
             v = np.asarray(self._controller.command(me, peers, t_now), dtype=np.float64)
             if v.shape != (2,) or not np.all(np.isfinite(v)):
                 v = np.zeros(2)
+        # The world may hold this command for the period the safety filter assumed (the control
+        # period, or the last interval between two commands when longer, as the filter's own
+        # period), then brakes until a newer one comes (swarm.wire.messages.Command.until).
+        hold = 1.0 / self._reply.rate
+        if self._sent and 0.0 < t_now - self._sent[-1][0] < 1.0:
+            hold = max(hold, t_now - self._sent[-1][0])
         self._sent.append((t_now, v))
         horizon = latest.time - 2.0
         while len(self._sent) > 1 and self._sent[1][0] < horizon:
             self._sent.pop(0)
-        self._send(latest.tick, (float(v[0]), float(v[1])), "running")
+        self._send(latest.tick, (float(v[0]), float(v[1])), "running", until=t_now + hold)
         self.ticks_answered += 1
 
-    def _send(self, tick: int, v: tuple[float, float], status: str, reason: str = "") -> None:
+    def _send(
+        self, tick: int, v: tuple[float, float], status: str, reason: str = "", until: float = 0.0
+    ) -> None:
         c = self.config
-        cmd = m.Command(c.id, max(tick, 0), v, status, reason)  # type: ignore[arg-type]
+        cmd = m.Command(c.id, max(tick, 0), v, status, reason, until)  # type: ignore[arg-type]
         self.transport.publish(keys.cmd_key(c.world, c.id), m.encode(cmd))
 
     def _final(self, code: int, reason: str, now: float) -> None:

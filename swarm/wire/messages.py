@@ -134,7 +134,12 @@ class State:
 @dataclass(frozen=True)
 class Command:
     """An agent's answer to state tick ``tick``: target ``velocity`` [m/s, world frame] and its
-    ``status`` (``running``, ``arrived``, ``no_path``, ``gave_up``) with a ``reason``."""
+    ``status`` (``running``, ``arrived``, ``no_path``, ``gave_up``) with a ``reason``.
+
+    ``until`` [s, simulated]: the world's time up to which the velocity may be held (the hold
+    the agent's safety filter assumed: a command is safe for its control period, then the
+    robot must be able to brake); a realtime world brakes the robot from then on until a newer
+    command comes. 0: no bound (the world's own ``stale_after`` alone)."""
 
     TAG: ClassVar[str] = "cmd"
     id: str
@@ -142,6 +147,7 @@ class Command:
     velocity: tuple[float, float]
     status: AgentStatusWire = "running"
     reason: str = ""
+    until: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -427,6 +433,7 @@ def _dec_cmd(d: dict[str, Any], tag: str) -> Command:
         velocity=f.pair(d, "velocity", tag),
         status=status,  # type: ignore[arg-type]
         reason=f.text(d, "reason", tag, ""),
+        until=f.number(d, "until", tag) if "until" in d else 0.0,
     )
 
 
