@@ -136,6 +136,19 @@ def test_state_with_nan_or_wrong_length_rejected() -> None:
         m.decode(msgpack.packb(missing, use_bin_type=True))
 
 
+@pytest.mark.parametrize("bad", ["a\n", "a\nb", "", "x" * 65, "a b", 7, None, "\n", "é"], ids=repr)
+def test_state_with_a_bad_id_rejected(bad: object) -> None:
+    """Every id of a state is checked as one key chunk (one pass over the joined ids: an id
+    with a newline in it must not pass as two)."""
+    d = msgpack.unpackb(m.encode(_state()))
+    ids = list(d["ids"])
+    ids[1] = bad
+    with pytest.raises(m.MessageError, match="valid ids"):
+        m.decode(msgpack.packb(dict(d, ids=ids), use_bin_type=True))
+    ok = dict(d, ids=[*ids[:1], "x" * 64, *ids[2:]])
+    assert m.decode(msgpack.packb(ok, use_bin_type=True)).ids[1] == "x" * 64  # type: ignore[union-attr]
+
+
 def test_drop_counter_counts_per_reason(caplog: pytest.LogCaptureFixture) -> None:
     c = m.DropCounter("t")
     for data in (b"", b"", _raw(v=9)):

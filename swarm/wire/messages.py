@@ -16,6 +16,7 @@ The key expressions live in :mod:`swarm.wire.keys`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Union
 
@@ -368,14 +369,30 @@ def decode(data: bytes) -> Message:
         raise MessageError("field", f"{tag}: {exc}") from None
 
 
+_IDS = re.compile(r"(?:[A-Za-z0-9_.\-]{1,64}\n)*")
+
+
+def _valid_ids(ids: list[Any]) -> bool:
+    """Whether every item is a valid id (:data:`swarm.wire.keys.NAME_PATTERN`), in one pass of
+    a regular expression over the ids joined by newlines (no valid id has one: a string with
+    one adds a separator, so the count is checked; ``join`` refuses what is not a string)."""
+    if not ids:
+        return True
+    try:
+        joined = "\n".join(ids) + "\n"
+    except TypeError:
+        return False
+    return joined.count("\n") == len(ids) and _IDS.fullmatch(joined) is not None
+
+
 def _dec_state(d: dict[str, Any], tag: str) -> State:
     """A state, decoded the fast way (it is the one message every agent reads many times a
     tick): the three float fields are checked for NaN/inf together, and the arrays go into the
     message as the read-only views they already are."""
     ids = f.need(d, "ids", list, tag)
-    if not all(isinstance(i, str) and _NAME.match(i) for i in ids):
-        raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
     n = len(ids)
+    if not _valid_ids(ids):
+        raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
     flags = f.need(d, "flags", bytes, tag)
     if len(flags) != n:
         raise MessageError("field", f"{tag}: field 'flags' has {len(flags)} bytes, want {n}")
