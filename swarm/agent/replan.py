@@ -20,6 +20,7 @@ until the robot is seen to move.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,6 +42,10 @@ log = logging.getLogger(__name__)
 
 CORRIDOR_MARGIN = 0.1
 """[m] beyond its radius, the half-width of the corridor an agent's path needs."""
+
+LOOK_PERIOD = 0.25
+"""[s, simulated] how often :meth:`PathKeeper.watch` measures the progress along the path (being
+stuck is a matter of seconds: ``stuck_time``)."""
 
 Decision = Literal["keep", "replan", "shortcut"]
 
@@ -159,6 +164,7 @@ class PathKeeper:
         self.waiting = ""  # why the agent has no path now ("" = it has one)
         self.replans = 0
         self.parked = ParkedWatch(follower.radius, CORRIDOR_MARGIN)
+        self._next_look = -math.inf  # [s] when watch() looks at the progress next
         self._query: Any = None
 
     def first(self, start: tuple[float, float]) -> str:
@@ -244,6 +250,9 @@ class PathKeeper:
             log.info("agent %s: parked %s moved; replanned %.2f m", self.name, ", ".join(gone),
                      got.path.length)  # type: ignore[attr-defined]  # fmt: skip
             return True
+        if t < self._next_look:
+            return False  # progress is a matter of seconds: looked at 4 times a second
+        self._next_look = t + LOOK_PERIOD
         rest = remaining_path(self.path.waypoints, np.asarray(position))
         found = self.parked.blocking(t, position, rest, peers)
         if not found:
