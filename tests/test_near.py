@@ -1,7 +1,8 @@
 """Neighbourhood messages: one message per agent and tick holding everything around it.
 
 The guarantees under test: the world's neighbourhood message of tile T holds exactly the bodies
-of the 3 x 3 tiles around T and goes out for exactly the tiles an agent is within the band of;
+of the 5 x 5 tiles around T and goes out for exactly the tiles next to an agent's that someone
+subscribes to;
 an agent following its key (:class:`swarm.agent.near.NearView`) is ready every tick from one
 message, hands over to the next tile without missing a tick, does not churn on a border, and is
 given every peer within its reach; the world sends a tile's own message only to someone who
@@ -41,32 +42,34 @@ def _outside(x: float, y: float, tile: tuple[int, int], size: float) -> float:
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_each_message_holds_the_3x3_tiles_and_goes_out_where_an_agent_is_near(seed: int) -> None:
-    size, band = 8.0, 2.0
+def test_each_message_holds_the_5x5_tiles_and_goes_out_where_wanted(seed: int) -> None:
+    size = 4.0
     full = _state(120, 30.0, seed)
-    parts = {tile: m.decode(data) for tile, data in nr.encode_near(full, ORIGIN, size, band)}
-    # published for exactly the tiles whose square grown by the band holds an agent (people
-    # need no neighbourhood), checked by brute force over every tile around the bodies
+    rng = np.random.default_rng(seed + 100)
     agents = [i for i in range(120) if not full.flags[i] & m.FLAG_MOVER]
-    want = set()
-    for tx in range(-6, 6):
-        for ty in range(-6, 6):
-            if any(_outside(*full.positions[i], (tx, ty), size) <= band for i in agents):
-                want.add((tx, ty))
-    assert set(parts) == want
     tiles_of = t.tiles_of(full.positions, ORIGIN, size)
+    # the candidates: the tiles next to an agent's (people need no neighbourhood), by brute force
+    near = {(int(tiles_of[i, 0]) + dx, int(tiles_of[i, 1]) + dy)
+            for i in agents for dx in (-1, 0, 1) for dy in (-1, 0, 1)}  # fmt: skip
+    assert {tuple(x) for x in nr.near_tiles(full.positions[agents], ORIGIN, size).tolist()} == near
+    wanted = {x for x in near if rng.random() < 0.5} | {(99, 99)}  # (99, 99): no agent near
+    sent = nr.encode_near(full, ORIGIN, size, lambda x: x in wanted)
+    parts = {tile: m.decode(data) for tile, data in sent}
+    assert set(parts) == wanted - {(99, 99)}
     for tile, msg in parts.items():
         assert isinstance(msg, m.State)
         assert nr.parse_near(msg.tile) == tile and msg.tiles == len(parts)
         assert (msg.tick, msg.time, msg.stamp, msg.vmax) == (7, full.time, 3.0, 1.5)
         dx, dy = np.abs(tiles_of[:, 0] - tile[0]), np.abs(tiles_of[:, 1] - tile[1])
-        block = np.flatnonzero((dx <= 1) & (dy <= 1)).tolist()
+        block = np.flatnonzero((dx <= nr.NEAR_SPAN) & (dy <= nr.NEAR_SPAN)).tolist()
         assert sorted(msg.order.tolist()) == block  # every body of the block, once
         for j, i in enumerate(msg.order.tolist()):  # each with its own data
             assert msg.ids[j] == full.ids[i]
             assert np.array_equal(msg.positions[j], full.positions[i])
             assert np.array_equal(msg.velocities[j], full.velocities[i])
             assert msg.radii[j] == full.radii[i] and msg.flags[j] == full.flags[i]
+    every = {tile for tile, _ in nr.encode_near(full, ORIGIN, size)}  # without a filter
+    assert every == near
 
 
 def test_near_keys_and_names() -> None:
@@ -79,8 +82,8 @@ def test_near_keys_and_names() -> None:
     assert nr.parse_near("3/4") is None and nr.parse_near("near/a/b") is None
 
 
-def _world(bus: InProcBus, band: float = 2.0) -> StateBroadcast:
-    return StateBroadcast(bus.endpoint(), "w", ORIGIN, 8.0, band)
+def _world(bus: InProcBus) -> StateBroadcast:
+    return StateBroadcast(bus.endpoint(), "w", ORIGIN, 8.0, 4.0)
 
 
 def _tick(k: int, me: tuple[float, float], others: np.ndarray) -> m.State:
@@ -97,7 +100,7 @@ def test_an_agent_crossing_tiles_is_ready_every_tick_and_sees_every_peer_in_reac
     is among its peers, and it holds at most two subscriptions (one during a hand-over)."""
     bus = InProcBus()
     world = _world(bus)
-    view = NearView(bus.endpoint(), "w", "me", size=8.0, origin=ORIGIN, band=2.0, reach=6.0)
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
     drops = m.DropCounter("t")
     rng = np.random.default_rng(3)
     crowd = rng.uniform(-4.0, 28.0, (150, 2))
@@ -125,7 +128,7 @@ def test_an_agent_crossing_tiles_is_ready_every_tick_and_sees_every_peer_in_reac
 def test_a_border_agent_does_not_churn() -> None:
     bus = InProcBus()
     world = _world(bus)
-    view = NearView(bus.endpoint(), "w", "me", size=8.0, origin=ORIGIN, band=2.0, reach=6.0,
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0,
                     hysteresis=1.0)  # fmt: skip
     drops = m.DropCounter("t")
     view.follow(16.0, 16.0, -2)
@@ -137,27 +140,27 @@ def test_a_border_agent_does_not_churn() -> None:
         view.follow(*me, k)
     assert view.changes == 1 and len(view.subs) == 1
     x0, y0 = me
-    for k in range(400, 440):  # a real move (to 16.2, 11.2) does hand over
+    for k in range(400, 440):  # a real move (to 16.2, 12.5) does hand over
         f = (k - 399) / 40
-        me = (x0 + (16.2 - x0) * f, y0 + (11.2 - y0) * f)
+        me = (x0 + (16.2 - x0) * f, y0 + (12.5 - y0) * f)
         world.publish(_tick(k, me, np.zeros((0, 2))))
         view.receive(drops, 0.0)
         assert view.ready(0.0, lockstep=False) is not None
         view.follow(*me, k)
-    assert view.current == (2, 1) and len(view.subs) == 1 and view.changes == 3
+    assert view.current == (4, 3) and len(view.subs) == 1 and view.changes == 3
 
 
 def test_an_agent_that_lost_its_tile_looks_everywhere_and_finds_itself() -> None:
-    """A starved agent that moved far beyond the band of its tile gets no message with its
-    body; after LOST_TICKS ticks it takes every neighbourhood, finds itself, and follows its
+    """A starved agent that moved far beyond the tiles next to its own gets no message with
+    its body; after LOST_TICKS ticks it takes every neighbourhood, finds itself, and follows its
     new tile."""
     from swarm.agent.tiles import LOST_TICKS
 
     bus = InProcBus()
     world = _world(bus)
-    view = NearView(bus.endpoint(), "w", "me", size=8.0, origin=ORIGIN, band=2.0, reach=6.0)
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
     drops = m.DropCounter("t")
-    others = np.array([[3.0, 3.0]])  # keeps tile (0, 0) published
+    others = np.array([[3.0, 3.0]])
     view.follow(2.0, 2.0, -2)
     world.publish(_tick(1, (2.0, 2.0), others))
     view.receive(drops, 0.0)
@@ -172,8 +175,8 @@ def test_an_agent_that_lost_its_tile_looks_everywhere_and_finds_itself() -> None
     world.publish(_tick(k, (40.0, 40.0), others))
     view.receive(drops, 0.0)
     own = view.ready(0.0, lockstep=False)
-    assert own is not None and own.tick == k and nr.parse_near(own.tile) == (5, 5)
-    assert set(view.subs) == {(5, 5)}
+    assert own is not None and own.tick == k and nr.parse_near(own.tile) == (10, 10)
+    assert set(view.subs) == {(10, 10)}
 
 
 def test_the_world_sends_a_tile_only_to_whoever_subscribes_to_it() -> None:
@@ -192,9 +195,15 @@ def test_the_world_sends_a_tile_only_to_whoever_subscribes_to_it() -> None:
     got = [m.decode(x.payload) for x in only.drain()]
     assert [g.tile for g in got if isinstance(g, m.State)] == [t.tile_name(one)]
     assert isinstance(got[0], m.State) and got[0].tiles == len(nonempty)  # still the count
-    # the tiles nobody subscribes to are not sent: only the neighbourhoods and this one
-    sent = world.sent
-    assert sent == len(nr.encode_near(st, ORIGIN, 8.0, 2.0)) + 1
+    # the tiles and neighbourhoods nobody subscribes to are not sent: only this one
+    assert world.sent == 1
+    agent_at = st.positions[int(np.flatnonzero((st.flags & m.FLAG_MOVER) == 0)[0])]
+    mine = t.tile_of(float(agent_at[0]), float(agent_at[1]), ORIGIN, 4.0)
+    hood = listener.subscribe(keys.near_key("w", *mine), capacity=16)
+    world.publish(st)
+    assert world.sent == 2 and [m.decode(x.payload).tile for x in hood.drain()] == [  # type: ignore[union-attr]
+        nr.near_name(mine)
+    ]
 
 
 def test_an_agent_that_hears_no_neighbourhood_follows_the_tiles() -> None:
@@ -215,7 +224,7 @@ def test_an_agent_that_hears_no_neighbourhood_follows_the_tiles() -> None:
     now = [0.0]
     agent = AgentProcess(AgentConfig("me", (4.0, 4.0), (12.0, 4.0), world="w"), bus.endpoint(),
                          clock=lambda: now[0])  # fmt: skip
-    reply = m.SpawnReply("me", True, mode="lockstep", tile_size=8.0, near_band=2.0)
+    reply = m.SpawnReply("me", True, mode="lockstep", tile_size=8.0, near_size=4.0)
     tiles_only = StateBroadcast(world, "w", ORIGIN, 8.0, 0.0)
     answered: list[int] = []
     for k in range(200):

@@ -72,10 +72,10 @@ def test_the_stated_defaults_are_what_the_loader_fills_in(tmp_path: Path) -> Non
     s = load_scenario(sc)
     assert s.name == "min" and rows["name"][2] == "the file's stem"
     for key in loader._WORLD_KEYS:
-        if key not in ("tile_size", "near_band"):
+        if key not in ("tile_size", "near_size"):
             assert _default(rows, f"world.{key}") == getattr(s.world, key), key
     assert _default(rows, "world.tile_size") == "none" and s.world.tile_size is None
-    assert _default(rows, "world.near_band") == "none" and s.world.near_band is None
+    assert _default(rows, "world.near_size") == "none" and s.world.near_size is None
     for key in loader._NETWORK_KEYS:
         assert _default(rows, f"network.{key}") == getattr(s.network, key), key
     assert _default(rows, "controller.name") == s.controller.name

@@ -3,8 +3,9 @@ listens, the full state while anyone listens.
 
 Each tick :meth:`StateBroadcast.publish` sends the tick's :class:`~swarm.wire.messages.State`
 
-* per tile an agent is near, to ``swarm/<w>/near/<tx>/<ty>``, the bodies of the 3 x 3 tiles
-  around it (:func:`swarm.wire.near.encode_near`): what an agent follows, one message a tick;
+* per neighbourhood tile someone subscribes to (agents: the one they are in), to
+  ``swarm/<w>/near/<tx>/<ty>``, the bodies of the 5 x 5 tiles around it
+  (:func:`swarm.wire.near.encode_near`): what an agent follows, one message a tick;
 * per non-empty tile to ``swarm/<w>/state/<tx>/<ty>`` (:func:`swarm.wire.tiles.encode_tiles`:
   each with the tick's tile count and its neighbourhood mask), only for the tiles someone
   subscribes to (observers, agents whose neighbourhood outgrows the 3 x 3 tiles; Zenoh's
@@ -17,7 +18,7 @@ Each tick :meth:`StateBroadcast.publish` sends the tick's :class:`~swarm.wire.me
 Every state message may be dropped under congestion (a slow receiver's link must not stall the
 world; the next tick supersedes it, and lockstep's heartbeat repeats it). With ``tile_size`` 0
 there are no tiles: the full state goes out every tick (the all-to-all data
-plane, kept for comparison); with ``near_band`` 0 there are no neighbourhood messages (agents
+plane, kept for comparison); with ``near_size`` 0 there are no neighbourhood messages (agents
 follow the tiles). :meth:`repeat` sends the last tick again (the world's heartbeat while it
 waits).
 """
@@ -41,8 +42,7 @@ class StateBroadcast:
         name: the world's name.
         origin: tile origin [m, world frame] (the map origin).
         tile_size: tile edge [m]; 0 = no tiles, the full state only.
-        near_band: [m] a tile's neighbourhood message goes out while an agent is within this
-            distance of its square (max-norm); 0 = none.
+        near_size: [m] edge of the neighbourhood tiles (:mod:`swarm.wire.near`); 0 = none.
     """
 
     def __init__(
@@ -51,13 +51,13 @@ class StateBroadcast:
         name: str,
         origin: tuple[float, float],
         tile_size: float,
-        near_band: float = 0.0,
+        near_size: float = 0.0,
     ) -> None:
         self.transport = transport
         self.name = name
         self.origin = origin
         self.tile_size = tile_size
-        self.near_band = near_band if tile_size > 0 else 0.0
+        self.near_size = near_size if tile_size > 0 else 0.0
         self.tiles = 0  # non-empty tiles of the last tick
         self.sent = 0  # state messages sent for the last tick
         self._full_key = keys.state_key(name)
@@ -68,12 +68,15 @@ class StateBroadcast:
         out: list[tuple[str, bytes]] = []
         self.tiles = 0
         if self.tile_size > 0:
-            if self.near_band > 0:
-                for (tx, ty), data in encode_near(
-                    state, self.origin, self.tile_size, self.near_band
-                ):
-                    out.append((keys.near_key(self.name, tx, ty), data))
             name, listens = self.name, self.transport.has_subscribers
+            if self.near_size > 0:
+                for (tx, ty), data in encode_near(
+                    state,
+                    self.origin,
+                    self.near_size,
+                    lambda t: listens(keys.near_key(name, t[0], t[1])),
+                ):
+                    out.append((keys.near_key(name, tx, ty), data))
             tiles = encode_tiles(
                 state,
                 self.origin,

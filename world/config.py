@@ -19,8 +19,8 @@ class WorldConfig:
     """Everything the world process needs. Times [s]: ``dt``, ``time_limit`` simulated (``None``
     = serve until stopped); the ``*_timeout`` ones are wall-clock bounds. ``tile_size`` [m] of
     the state tiles (:mod:`world.broadcast`): ``None`` = :meth:`tile_edge`'s default from the
-    neighbour radius, 0 = no tiles (the full state to everyone); ``near_band`` [m] of the
-    neighbourhood messages (:meth:`near_edge`)."""
+    neighbour radius, 0 = no tiles (the full state to everyone); ``near_size`` [m] of the
+    neighbourhood tiles (:meth:`near_edge`)."""
 
     grid: OccupancyGrid
     name: str = keys.DEFAULT_WORLD
@@ -47,7 +47,7 @@ class WorldConfig:
     silence_timeout: float = 5.0
     heartbeat: float = 0.25
     tile_size: float | None = None
-    near_band: float | None = None
+    near_size: float | None = None
 
     @classmethod
     def from_scenario(
@@ -72,7 +72,7 @@ class WorldConfig:
             seed=seed,
             transport=transport,
             tile_size=w.tile_size,
-            near_band=w.near_band,
+            near_size=w.near_size,
         )
 
     def tile_edge(self) -> float:
@@ -85,13 +85,12 @@ class WorldConfig:
         return 2.0 * controller_radius(self.controller, self.params)
 
     def near_edge(self) -> float:
-        """The neighbourhood band [m] in force (:mod:`swarm.wire.near`): ``near_band``, or a
-        quarter of the tile size; never more than half of it; 0 without tiles."""
+        """The neighbourhood tile size [m] in force (:mod:`swarm.wire.near`): ``near_size``, or
+        half the tile size; 0 without tiles."""
         tile = self.tile_edge()
         if tile <= 0:
             return 0.0
-        band = 0.25 * tile if self.near_band is None else self.near_band
-        return max(0.0, min(band, 0.5 * tile))
+        return max(0.0, 0.5 * tile if self.near_size is None else self.near_size)
 
     @property
     def steps_per_tick(self) -> int:

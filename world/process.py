@@ -477,7 +477,7 @@ class WorldProcess:
                         realtime_factor=cfg.realtime_factor,
                         tile_size=self._states.tile_size,
                         tile_origin=self._states.origin,
-                        near_band=self._states.near_band,
+                        near_size=self._states.near_size,
                     )
                 )
             )

@@ -1,20 +1,20 @@
 """What an agent receives of the world's state when the world sends neighbourhoods: one key.
 
-The world publishes, per tile an agent is near, the bodies of the 3 x 3 tiles around it in one
-message (:mod:`swarm.wire.near`). :class:`NearView` follows the neighbourhood key of the tile
-the agent is in, with hysteresis: it keeps its tile ``C`` while the agent's centre is within
+The world publishes, per neighbourhood tile someone subscribes to, the bodies of the 5 x 5 tiles
+around it in one message (:mod:`swarm.wire.near`). :class:`NearView` follows the key of the
+tile the agent is in, with hysteresis: it keeps its tile ``C`` while the agent's centre is within
 ``hysteresis`` of ``C``'s square (max-norm), then subscribes to the tile it is in and lets ``C``
-go once the new key has brought a message with the agent's body (the world sends ``C`` until the
-agent is ``band`` from it, so nothing is missed during the hand-over). Each message holds the
-agent's whole neighbourhood, so a tick is ready as soon as one message with the agent's body
-came: no assembling, no waiting for the other parts of a tick, one wake-up per tick.
+go once the new key has brought a message with the agent's body (``C`` is still sent meanwhile:
+it is still subscribed). Each message holds the agent's whole neighbourhood, so a tick is ready
+as soon as one message with the agent's body came: no assembling, no waiting for the other parts
+of a tick, one wake-up per tick.
 
-Every body within ``size - hysteresis`` of the agent is in the message it drives from
-(:meth:`covered`); an agent that needs farther (a controller with a larger neighbour radius)
-follows the tiles instead (:class:`swarm.agent.tiles.TileView`, :meth:`NearView.reaches`). If
-its own body is not in what it receives for :data:`~swarm.agent.tiles.LOST_TICKS` ticks (it
-moved beyond the band while starved), it subscribes to every neighbourhood until it finds
-itself again.
+Every body within ``NEAR_SPAN * size - hysteresis`` of the agent is in the message it drives
+from (:meth:`NearView.covered`); an agent that needs farther (a controller with a larger
+neighbour radius) follows the tiles instead (:class:`swarm.agent.tiles.TileView`,
+:meth:`NearView.reaches`). If its own body is not in what it receives for
+:data:`~swarm.agent.tiles.LOST_TICKS` ticks (it moved beyond the tiles next to its own while
+starved), it subscribes to every neighbourhood until it finds itself again.
 
 The interface is :class:`~swarm.agent.tiles.TileView`'s, so the agent drives either the same
 way; peers are handed out in the world's body order.
@@ -31,7 +31,7 @@ from swarm.agent.tiles import LOST_TICKS, PeerArrays, decode_shared, no_peers
 from swarm.transport.base import Subscription, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
-from swarm.wire.near import parse_near
+from swarm.wire.near import NEAR_SPAN, parse_near
 from swarm.wire.tiles import TileId, tile_of
 
 __all__ = ["NearView"]
@@ -46,11 +46,11 @@ class NearView:
         transport: the agent's transport.
         world: the world's name.
         agent_id: the agent's id.
-        size: tile edge [m] (> 0).
+        size: edge of the neighbourhood tiles [m] (> 0).
         origin: tile origin [m, world frame].
-        band: the world's neighbourhood band [m] (> 0).
         reach: how far around itself [m] the agent needs its peers.
-        hysteresis: keep the tile while within this distance [m] of it (at most half the band).
+        hysteresis: keep the tile while within this distance [m] of it (at most a quarter of
+            the tile).
     """
 
     def __init__(
@@ -61,20 +61,18 @@ class NearView:
         *,
         size: float,
         origin: tuple[float, float],
-        band: float,
         reach: float,
         hysteresis: float = 1.0,
     ) -> None:
-        if size <= 0 or band <= 0:
-            raise ValueError("a NearView needs tiles and a neighbourhood band")
+        if size <= 0:
+            raise ValueError("a NearView needs neighbourhood tiles")
         self.transport = transport
         self.world = world
         self.agent_id = agent_id
         self.size = size
         self.origin = origin
-        self.band = band
         self.reach = reach
-        self.hysteresis = min(hysteresis, 0.5 * band)
+        self.hysteresis = min(hysteresis, 0.25 * size)
         self.subs: dict[TileId, Subscription] = {}
         self.current: TileId | None = None  # the tile driven from
         self.pending: TileId | None = None  # the tile being handed over to
@@ -92,7 +90,7 @@ class NearView:
     # ------------------------------------------------------------------ subscriptions
     def reaches(self, reach: float) -> bool:
         """Whether the neighbourhoods hold every body within ``reach`` [m] of the agent."""
-        return reach <= self.size - self.hysteresis
+        return reach <= NEAR_SPAN * self.size - self.hysteresis
 
     def follow(self, x: float, y: float, tick: int) -> None:
         """Keep the tile while ``(x, y)`` [m] is within the hysteresis of it; otherwise also
@@ -277,12 +275,12 @@ class NearView:
         return self.covered(x, y) >= need
 
     def covered(self, x: float, y: float) -> float:
-        """Distance [m] from ``(x, y)`` to the edge of the 3 x 3 tiles of the message the
+        """Distance [m] from ``(x, y)`` to the edge of the 5 x 5 tiles of the message the
         peers come from (0 without one)."""
         tile = parse_near(self.held.tile) if self.held is not None else None
         if tile is None:
             return 0.0
-        x0 = self.origin[0] + (tile[0] - 1) * self.size
-        y0 = self.origin[1] + (tile[1] - 1) * self.size
-        edge = 3.0 * self.size
+        x0 = self.origin[0] + (tile[0] - NEAR_SPAN) * self.size
+        y0 = self.origin[1] + (tile[1] - NEAR_SPAN) * self.size
+        edge = (2 * NEAR_SPAN + 1) * self.size
         return max(0.0, min(x - x0, x0 + edge - x, y - y0, y0 + edge - y))

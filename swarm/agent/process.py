@@ -423,7 +423,7 @@ class AgentProcess:
 
     def _watch_tiles(self, reply: m.SpawnReply) -> None:
         """Follow the state tiles the world's ``reply`` describes, around the start."""
-        geometry = (reply.tile_size, reply.tile_origin, reply.near_band)
+        geometry = (reply.tile_size, reply.tile_origin, reply.near_size)
         if self._view is not None and self._geometry != geometry:
             self._view.close()  # a restarted world with other tiles
             self._view = None
@@ -441,9 +441,9 @@ class AgentProcess:
         """The world's neighbourhood key when it sends them, they reach far enough and
         ``near``  (:mod:`swarm.agent.near`), the tiles otherwise (:mod:`swarm.agent.tiles`)."""
         c = self.config
-        if near and reply.tile_size > 0 and reply.near_band > 0:
-            view = NearView(self.transport, c.world, c.id, size=reply.tile_size,
-                            origin=reply.tile_origin, band=reply.near_band, reach=reach,
+        if near and reply.tile_size > 0 and reply.near_size > 0:
+            view = NearView(self.transport, c.world, c.id, size=reply.near_size,
+                            origin=reply.tile_origin, reach=reach,
                             hysteresis=c.tile_hysteresis)  # fmt: skip
             if view.reaches(reach):
                 return view

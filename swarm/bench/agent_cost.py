@@ -9,7 +9,7 @@
   that it hears the agent's commands (peers do not relay).
 * :func:`tick_cost`: one :class:`~swarm.agent.process.AgentProcess` over the in-memory bus, fed
   the world's state messages (:class:`world.broadcast.StateBroadcast`: the neighbourhood
-  messages, or the tiles with ``near_band`` 0) of a crowd with ``neighbours`` peers within its
+  messages, or the tiles with ``near_size`` 0) of a crowd with ``neighbours`` peers within its
   radius, realtime; the CPU time of each :meth:`~swarm.agent.process.AgentProcess.poll` that
   drives a tick (receive and assemble the tiles, predict, the controller, the command), back
   to back ("hot") and with a tick period of sleep between ticks, as in a real process
@@ -134,10 +134,10 @@ def _backend() -> str:
 
 
 def tick_cost(
-    neighbours: int = 10, ticks: int = 300, rate: float = 20.0, near_band: float = 2.0
+    neighbours: int = 10, ticks: int = 300, rate: float = 20.0, near_size: float = 4.0
 ) -> dict[str, Any]:
     """Median CPU [ms] per driven tick of one agent with ``neighbours`` peers in reach (module
-    docstring), hot and cold; the world's neighbourhood messages with ``near_band`` > 0 (the
+    docstring), hot and cold; the world's neighbourhood messages with ``near_size`` > 0 (the
     default world's), its tiles only with 0."""
     from swarm.agent.process import AgentConfig, AgentProcess
     from swarm.core.grid import OccupancyGrid
@@ -165,9 +165,9 @@ def tick_cost(
     vel = rng.uniform(-0.3, 0.3, (n, 2))
     flags = np.full(n, m.FLAG_ACTIVE, dtype=np.uint8)
     reply = m.SpawnReply(
-        "a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0, near_band=near_band
+        "a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0, near_size=near_size
     )
-    states = StateBroadcast(world, "w", (0.0, 0.0), 8.0, near_band)
+    states = StateBroadcast(world, "w", (0.0, 0.0), 8.0, near_size)
     for _ in range(100):
         agent.poll()
         for q in spawn.drain():
@@ -196,7 +196,7 @@ def tick_cost(
     agent.close()
     return {
         "neighbours": neighbours,
-        "near_band": near_band,
+        "near_size": near_size,
         "tick_cpu_ms_median_hot": float(np.median(hot[20:]) * 1e3),
         "tick_cpu_ms_median_cold": float(np.median(cold) * 1e3),
         "ticks_answered": answered,

@@ -222,7 +222,7 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
 _TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network", "map_changes",
              "movers")  # fmt: skip
 _MAP_KEYS = ("file", "resolution", "subdivide")
-_WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor", "tile_size", "near_band")
+_WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor", "tile_size", "near_size")
 _NETWORK_KEYS = ("delay_ms", "jitter_ms", "loss")
 _AGENT_KEYS = ("id", "start", "goal", "radius", "max_speed", "spawn_at", "fail_at")
 
@@ -300,14 +300,14 @@ def _parse_world(r: TableReader, data: Mapping[str, Any]) -> WorldSpec:
         tile = r.number(
             tbl, "tile_size", "world.tile_size", lo=0.0, what="metres >= 0 (0: no tiles)"
         )
-    band = None
-    if "near_band" in tbl:
-        band = r.number(
-            tbl, "near_band", "world.near_band", lo=0.0,
+    near = None
+    if "near_size" in tbl:
+        near = r.number(
+            tbl, "near_size", "world.near_size", lo=0.0,
             what="metres >= 0 (0: no neighbourhood messages)",
         )  # fmt: skip
     return WorldSpec(dt=dt, rate=rate, time_limit=limit, mode=mode, realtime_factor=factor,
-                     tile_size=tile, near_band=band)  # fmt: skip
+                     tile_size=tile, near_size=near)  # fmt: skip
 
 
 def _parse_controller(r: TableReader, data: Mapping[str, Any]) -> ControllerSpec:

@@ -80,9 +80,8 @@ class WorldSpec:
     """The world's clock. ``dt`` physics step [s]; ``rate`` state broadcasts [Hz];
     ``time_limit`` [s, simulated]; ``mode`` "lockstep" or "realtime"; ``tile_size`` [m] of the
     state tiles (``None``: from the neighbour radius; 0: no tiles, the full state to all);
-    ``near_band`` [m]: how near a tile an agent is when the world sends it that tile's
-    neighbourhood message (``None``: a quarter of the tile size; 0: none, agents follow the
-    tiles; :mod:`swarm.wire.near`)."""
+    ``near_size`` [m]: edge of the tiles of the neighbourhood messages (``None``: half the tile
+    size; 0: none, agents follow the tiles; :mod:`swarm.wire.near`)."""
 
     dt: float = 0.01
     rate: float = 20.0
@@ -90,7 +89,7 @@ class WorldSpec:
     mode: str = "lockstep"
     realtime_factor: float = 1.0
     tile_size: float | None = None
-    near_band: float | None = None
+    near_size: float | None = None
 
 
 @dataclass(frozen=True)

@@ -299,7 +299,8 @@ class ZenohTransport(Transport):
     def has_subscribers(self, key: str) -> bool:
         if self._closed:
             return False
-        return bool(self._publisher(key).matching_status.matching)
+        # the droppable publisher: what is asked about is what the world sends droppable
+        return bool(self._publisher(key, droppable=True).matching_status.matching)
 
     def serve(self, key: str, capacity: int = 1024) -> Queryable:
         q = Queryable(capacity)

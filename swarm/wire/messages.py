@@ -177,8 +177,8 @@ class SpawnReply:
     [simulated s per wall s] of a realtime world; ``neighbour_radius`` [m] the default
     neighbour radius of the world's agents (``swarm.control.neighbours``); ``tile_size`` [m]
     and ``tile_origin`` [m, world frame] of the spatial key space (:mod:`swarm.wire.tiles`;
-    ``tile_size`` 0: the world publishes only the full state); ``near_band`` [m] of its
-    neighbourhood messages (:mod:`swarm.wire.near`; 0: none, follow the tiles). A refusal says
+    ``tile_size`` 0: the world publishes only the full state); ``near_size`` [m] of its
+    neighbourhood tiles (:mod:`swarm.wire.near`; 0: none, follow the tiles). A refusal says
     why in ``reason``; ``bad_input`` when the request itself is wrong (start or goal outside the
     map or in an inflated obstacle, a bad radius: the agent exits 2, as ``swarm plan`` does)."""
 
@@ -199,7 +199,7 @@ class SpawnReply:
     tile_size: float = 0.0
     tile_origin: tuple[float, float] = (0.0, 0.0)
     bad_input: bool = False
-    near_band: float = 0.0
+    near_size: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -499,7 +499,7 @@ def _dec_spawned(d: dict[str, Any], tag: str) -> SpawnReply:
         tile_size=f.number(d, "tile_size", tag) if "tile_size" in d else 0.0,
         tile_origin=f.pair(d, "tile_origin", tag) if "tile_origin" in d else (0.0, 0.0),
         bad_input=bool(f.need(d, "bad_input", bool, tag)) if "bad_input" in d else False,
-        near_band=f.number(d, "near_band", tag) if "near_band" in d else 0.0,
+        near_size=f.number(d, "near_size", tag) if "near_size" in d else 0.0,
     )
 
 
