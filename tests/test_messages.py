@@ -181,3 +181,14 @@ def test_map_data_carries_a_grid_exactly() -> None:
     out = back.to_grid()
     assert np.array_equal(out.occupied, grid.occupied)
     assert (out.resolution, out.origin, out.source) == (0.25, (1.5, -2.0), "g.png")
+
+
+def test_the_command_fast_path_writes_every_field() -> None:
+    """``encode`` writes a Command field by field (the one message every agent sends a tick):
+    every field of the dataclass is on the wire, and it decodes to itself."""
+    from dataclasses import fields
+
+    cmd = m.Command("a1", 7, (0.5, -0.25), "gave_up", "why", until=3.5)
+    d = msgpack.unpackb(m.encode(cmd))
+    assert set(d) - {"v", "t"} == {f.name for f in fields(m.Command)}
+    assert m.decode(m.encode(cmd)) == cmd

@@ -328,6 +328,14 @@ _WIRE_DTYPE = {np.dtype(np.uint8).char: "<u1", np.dtype(np.uint32).char: "<u4"}
 
 def encode(msg: Message) -> bytes:
     """The wire bytes of ``msg`` (msgpack map with the protocol version and type tag)."""
+    if type(msg) is Command:  # every agent sends one a tick: the fields written out
+        v = msg.velocity
+        return msgpack.packb(
+            {"v": PROTOCOL_VERSION, "t": Command.TAG, "id": msg.id, "tick": msg.tick,
+             "velocity": [float(v[0]), float(v[1])], "status": msg.status,
+             "reason": msg.reason, "until": float(msg.until)},
+            use_bin_type=True,
+        )  # fmt: skip
     out: dict[str, Any] = {"v": PROTOCOL_VERSION, "t": msg.TAG}
     for fld in fields(msg):
         value = getattr(msg, fld.name)
