@@ -241,3 +241,19 @@ def test_an_agent_that_hears_no_neighbourhood_follows_the_tiles() -> None:
     assert answered and max(answered) > 150  # it drives from the tiles
     agent.close()
     token.undeclare()
+
+
+def test_the_heartbeat_reaches_an_agent_that_subscribed_after_the_tick() -> None:
+    """The world repeats its last tick while it waits (start-up, lockstep): built anew for who
+    listens now, so an agent that subscribed to its neighbourhood after the tick was sent gets
+    it (before, the repeat resent the bytes of the tick, which had no message for that tile)."""
+    bus = InProcBus()
+    world = _world(bus)
+    st = _tick(0, (5.0, 5.0), np.array([[6.0, 5.0]]))
+    world.publish(st)  # nobody listens yet
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
+    view.follow(5.0, 5.0, -2)
+    world.repeat()
+    view.receive(m.DropCounter("t"), 0.0)
+    own = view.ready(0.0, lockstep=True)
+    assert own is not None and own.tick == 0 and view.peers(0.0, 1.0, 5.0, 5.0).ids == ["p0"]

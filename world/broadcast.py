@@ -61,7 +61,7 @@ class StateBroadcast:
         self.tiles = 0  # non-empty tiles of the last tick
         self.sent = 0  # state messages sent for the last tick
         self._full_key = keys.state_key(name)
-        self._last: list[tuple[str, bytes]] = []
+        self._last: m.State | None = None
 
     def publish(self, state: m.State) -> None:
         """Send ``state`` (the full state of one tick) as the module docstring says."""
@@ -94,9 +94,10 @@ class StateBroadcast:
         out.append((keys.clock_key(self.name), m.encode(clock)))
         for key, data in out:
             self.transport.publish(key, data, droppable=True)
-        self._last = out
+        self._last = state
 
     def repeat(self) -> None:
-        """Send the last tick again."""
-        for key, data in self._last:
-            self.transport.publish(key, data, droppable=True)
+        """Send the last tick again, built anew for whoever subscribes now (an agent that
+        subscribed to its neighbourhood since gets it: what is sent depends on who listens)."""
+        if self._last is not None:
+            self.publish(self._last)
