@@ -3,8 +3,9 @@
 The filter's certificate is "hold the command for the control period, then brake": a realtime
 world that kept a starved agent's last velocity for its whole watchdog time (``stale_after``,
 0.5 s) drove the robot on past what the filter had checked (a contact in the 100-process
-crowd, docs/results.md "Scale"). Each command says until when it may be held
-(``Command.until``); the world brakes from then on until a newer command comes.
+crowd, docs/results.md "Scale"). Each command says how long it may be applied
+(``Command.hold``, from the tick the world first applies it); the world brakes after that
+until a newer command comes.
 """
 
 from __future__ import annotations
@@ -63,9 +64,9 @@ def test_a_starved_agents_robot_brakes_once_its_command_expires() -> None:
 
 
 def test_the_world_holds_a_command_until_it_says_and_no_longer() -> None:
-    """Commands sent by hand: one without ``until`` is held for the watchdog's time; one with
-    ``until`` is braked once the world's clock passed it."""
-    for until, held in ((0.0, True), (None, False)):
+    """Commands sent by hand: one without ``hold`` is applied for the watchdog's time; one with
+    ``hold`` (one tick) is braked once it was applied that long, also when it came late."""
+    for hold, held in ((0.0, True), (0.05, False)):
         t = [0.0]
         bus, world, _cfg = _world(t)
         me = bus.endpoint()
@@ -81,23 +82,22 @@ def test_the_world_holds_a_command_until_it_says_and_no_longer() -> None:
             reply = got[0] if got else None
         assert reply is not None
         tick = -1
-        while t[0] < 3.0:  # answer every tick at 1 m/s
+        while t[0] < 3.0:  # answer every tick at 1 m/s, a tick late (an agent that lags)
             world.poll()
             for item in states.drain():
                 st = m.decode(item.payload)
                 assert isinstance(st, m.State)
-                tick = st.tick
-                hold = st.time + 0.05 if until is None else until
-                me.publish(keys.cmd_key("u", "a1"), m.encode(m.Command("a1", tick, (1.0, 0.0),
-                                                                       until=hold)))  # fmt: skip
+                tick = max(st.tick - 1, 0)
+                cmd = m.Command("a1", tick, (1.0, 0.0), hold=hold)
+                me.publish(keys.cmd_key("u", "a1"), m.encode(cmd))
             t[0] += 0.01
         v0 = _speed(world)
-        assert v0 > 0.9
+        assert v0 > 0.9  # late commands are applied for their hold: no stop-and-go
         start = t[0]
         while t[0] < start + 0.3:  # silent for less than stale_after
             world.poll()
             states.drain()
             t[0] += 0.01
-        assert (_speed(world) > 0.9) == held, (until, _speed(world))
+        assert (_speed(world) > 0.9) == held, (hold, _speed(world))
         token.undeclare()
         world.close()

@@ -188,7 +188,7 @@ def test_the_command_fast_path_writes_every_field() -> None:
     every field of the dataclass is on the wire, and it decodes to itself."""
     from dataclasses import fields
 
-    cmd = m.Command("a1", 7, (0.5, -0.25), "gave_up", "why", until=3.5)
+    cmd = m.Command("a1", 7, (0.5, -0.25), "gave_up", "why", hold=0.05)
     d = msgpack.unpackb(m.encode(cmd))
     assert set(d) - {"v", "t"} == {f.name for f in fields(m.Command)}
     assert m.decode(m.encode(cmd)) == cmd

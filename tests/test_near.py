@@ -257,3 +257,57 @@ def test_the_heartbeat_reaches_an_agent_that_subscribed_after_the_tick() -> None
     view.receive(m.DropCounter("t"), 0.0)
     own = view.ready(0.0, lockstep=True)
     assert own is not None and own.tick == 0 and view.peers(0.0, 1.0, 5.0, 5.0).ids == ["p0"]
+
+
+def test_an_agent_nothing_is_sent_to_finds_itself_by_the_silence() -> None:
+    """A starved agent that moved far away among a crowd, with nobody else near its old tile:
+    the world sends nothing it follows, so no tick tells it that it is lost; after
+    LOST_SILENCE without its body it takes the full state (one message, however many bodies),
+    finds itself, follows its new tile and lets the full state go once that tile has it."""
+    from swarm.agent.near import LOST_SILENCE
+
+    bus = InProcBus()
+    world = _world(bus)
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
+    drops = m.DropCounter("t")
+    crowd = np.random.default_rng(5).uniform(20.0, 100.0, (400, 2))
+    view.follow(2.0, 2.0, -2)
+    world.publish(_tick(1, (2.0, 2.0), crowd))
+    view.receive(drops, 0.0)
+    assert view.ready(0.0, lockstep=False) is not None
+    now, k = 0.0, 2
+    while True:  # it is at (60.5, 60.5) now, inside the crowd
+        world.publish(_tick(k, (60.5, 60.5), crowd))
+        view.receive(drops, now)
+        own = view.ready(now, lockstep=False)
+        if own is not None:
+            break
+        now += 0.05
+        k += 1
+        assert now < LOST_SILENCE + 0.5
+    assert own.tile == "" and now > LOST_SILENCE  # the full state
+    assert view.covers(60.5, 60.5, 6.0)
+    assert set(view.peers(own.time, 1.0, 60.5, 60.5).ids) == {
+        f"p{i}" for i, p in enumerate(crowd) if math.dist(p, (60.5, 60.5)) <= 6.0
+    }
+    view.follow(60.5, 60.5, k)
+    for j in (1, 2):
+        world.publish(_tick(k + j, (60.5, 60.5), crowd))
+        view.receive(drops, now)
+        own = view.ready(now, lockstep=False)
+        assert own is not None and own.tick == k + j
+    assert nr.parse_near(own.tile) == (15, 15) and set(view.subs) == {(15, 15)}
+    assert view._all is None  # the full state let go
+
+
+def test_a_hand_over_given_up_drops_its_tile() -> None:
+    """An agent that went beyond the hysteresis and came back before the new tile brought
+    anything keeps its tile and lets the new one go (it would cover less from there)."""
+    bus = InProcBus()
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0,
+                    hysteresis=1.0)  # fmt: skip
+    view.follow(6.0, 6.0, -2)  # tile (1, 1)
+    view.follow(9.2, 6.0, 1)  # 1.2 m beyond it: (2, 1) subscribed
+    assert set(view.subs) == {(1, 1), (2, 1)} and view.pending == (2, 1)
+    view.follow(8.5, 6.0, 2)  # back within 1 m of (1, 1)
+    assert set(view.subs) == {(1, 1)} and view.pending is None and view.current == (1, 1)

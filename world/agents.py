@@ -27,7 +27,8 @@ class WorldAgent:
     answered: int = -1  # last tick answered
     velocity: tuple[float, float] = (0.0, 0.0)
     last_wall: float = math.nan  # wall time of the last command
-    until: float = 0.0  # [s, simulated] hold the last command up to then (0: no bound)
+    hold: float = 0.0  # [s, simulated] apply the last command this long (0: no bound)
+    applied_from: float | None = None  # [s, simulated] when the last command was first applied
     token_seen: bool = False
     arrival_time: float | None = None
     end_time: float | None = None  # when its status became final [s, simulated]
@@ -38,3 +39,10 @@ class WorldAgent:
     replans: int = 0
     planning_s: float = 0.0
     waiting: bool = False  # running without a path, waiting for a map change
+
+    def holds(self, time: float) -> bool:
+        """Whether its last command may still be applied at ``time`` [s, simulated]: for its
+        ``hold`` from when it was first applied (the hold its safety filter assumed)."""
+        if self.hold <= 0.0 or self.applied_from is None:
+            return True
+        return time - self.applied_from < self.hold - 1e-6

@@ -8,7 +8,7 @@ Each tick :meth:`StateBroadcast.publish` sends the tick's :class:`~swarm.wire.me
   (:func:`swarm.wire.near.encode_near`): what an agent follows, one message a tick;
 * per non-empty tile to ``swarm/<w>/state/<tx>/<ty>`` (:func:`swarm.wire.tiles.encode_tiles`:
   each with the tick's tile count and its neighbourhood mask), only for the tiles someone
-  subscribes to (observers, agents whose neighbourhood outgrows the 3 x 3 tiles; Zenoh's
+  subscribes to (observers, agents whose neighbourhood outgrows the 5 x 5 tiles; Zenoh's
   matching status tells), so that what an agent receives is bounded by the bodies around it,
   not by the size of the swarm;
 * whole to ``swarm/<w>/state``, only while someone subscribes to that key (observers, tools and

@@ -23,8 +23,8 @@ signal says nothing: to its agents it is gone, and they wait for it to come back
 
 An agent whose token disappears is ``lost`` (``failed`` when the schedule made it fail), its
 body parked where it stops: a dead robot does not vanish. Arrived agents are parked too. In
-realtime a running agent whose commands stop is braked to zero once its last command's
-``until`` (the hold its safety filter assumed) has passed, at the latest after ``stale_after``
+realtime a running agent whose commands stop is braked to zero once its last command was
+applied for its ``hold`` (what its safety filter assumed), at the latest after ``stale_after``
 [s, wall] (a robot's watchdog), and declared ``lost`` after ``silence_timeout``: a second
 signal besides its liveliness token. A lost agent whose token comes back (a frozen process
 resumed) is not re-admitted: the world repeats the ``lost`` event ("declared lost") and keeps
@@ -225,7 +225,7 @@ class WorldProcess:
             a.answered = msg.tick
             a.last_wall = now
             a.velocity = msg.velocity
-            a.until = msg.until
+            a.hold, a.applied_from = msg.hold, None
             a.waiting = msg.status == "running" and msg.reason.startswith("no path")
             if msg.status == "arrived":
                 self._finish(a, "arrived", "arrived")
@@ -558,9 +558,10 @@ class WorldProcess:
                 or (
                     cfg.mode == "realtime"
                     and now - a.last_wall <= cfg.stale_after
-                    and (a.until <= 0.0 or self.time <= a.until + 1e-9)
+                    and a.holds(self.time)
                 )
             )
+            a.applied_from = self.time if fresh and a.applied_from is None else a.applied_from
             ids.append(a.id)
             vel.append(a.velocity if fresh else (0.0, 0.0))
         mover_ids, mover_vel = self.movers.commands(self.world, 1.0 / cfg.rate)

@@ -10,11 +10,12 @@ as soon as one message with the agent's body came: no assembling, no waiting for
 of a tick, one wake-up per tick.
 
 Every body within ``NEAR_SPAN * size - hysteresis`` of the agent is in the message it drives
-from (:meth:`NearView.covered`); an agent that needs farther (a controller with a larger
-neighbour radius) follows the tiles instead (:class:`swarm.agent.tiles.TileView`,
-:meth:`NearView.reaches`). If its own body is not in what it receives for
-:data:`~swarm.agent.tiles.LOST_TICKS` ticks (it moved beyond the tiles next to its own while
-starved), it subscribes to every neighbourhood until it finds itself again.
+from (:meth:`NearView.covered`), :data:`HANDOVER` less during a hand-over; an agent that needs
+farther (a controller with a larger neighbour radius) follows the tiles instead
+(:class:`swarm.agent.tiles.TileView`, :meth:`NearView.reaches`). If its own body is not in
+what it receives for :data:`~swarm.agent.tiles.LOST_TICKS` ticks or :data:`LOST_SILENCE`
+seconds (it moved beyond the tiles next to its own while starved), it takes the full state
+until a neighbourhood it follows brings its body again.
 
 The interface is :class:`~swarm.agent.tiles.TileView`'s, so the agent drives either the same
 way; peers are handed out in the world's body order.
@@ -37,6 +38,14 @@ from swarm.wire.tiles import TileId, tile_of
 __all__ = ["NearView"]
 
 _NEWEST = 2  # messages decoded per subscription and receive (older ticks are superseded)
+
+HANDOVER = 0.5
+"""[m] what an agent may move beyond the hysteresis before the new tile's first message comes
+(the subscription reaching the world: a tick or two); :meth:`NearView.reaches` keeps it free."""
+
+LOST_SILENCE = 0.5
+"""[s, wall] without a message with the agent's body before it looks everywhere (the world may
+send nothing it follows any more: no agent near those tiles)."""
 
 
 class NearView:
@@ -86,11 +95,12 @@ class NearView:
         self._all: Subscription | None = None
         self._closed_traffic = [0, 0]
         self.heard = False  # any neighbourhood message came
+        self._seen: float | None = None  # wall time [s] a neighbourhood we follow last had us
 
     # ------------------------------------------------------------------ subscriptions
     def reaches(self, reach: float) -> bool:
         """Whether the neighbourhoods hold every body within ``reach`` [m] of the agent."""
-        return reach <= NEAR_SPAN * self.size - self.hysteresis
+        return reach <= NEAR_SPAN * self.size - self.hysteresis - HANDOVER
 
     def follow(self, x: float, y: float, tick: int) -> None:
         """Keep the tile while ``(x, y)`` [m] is within the hysteresis of it; otherwise also
@@ -100,8 +110,15 @@ class NearView:
         if self.current is None:
             self.current = here
         elif here != self.current and self.outside(x, y, self.current) <= self.hysteresis:
+            if self.pending is not None:  # came back before the hand-over: keep the tile
+                self._count_closed(self.subs.pop(self.pending))
+                self.changes += 1
+                self.pending = None
             return
         if here != self.current:
+            if self.pending is not None and self.pending != here:
+                self._count_closed(self.subs.pop(self.pending))
+                self.changes += 1
             self.pending = here
         if here not in self.subs:
             self.subs[here] = self.transport.subscribe(
@@ -134,8 +151,10 @@ class NearView:
         sub.close()
 
     def _look_everywhere(self, on: bool) -> None:
+        """Take (or let go) the full state: one message a tick with every body, which the world
+        builds while someone subscribes to it (every neighbourhood would be hundreds)."""
         if on and self._all is None:
-            self._all = self.transport.subscribe(keys.near_wildcard(self.world), 64)
+            self._all = self.transport.subscribe(keys.state_key(self.world), 4)
         elif not on and self._all is not None:
             self._count_closed(self._all)
             self._all = None
@@ -170,7 +189,6 @@ class NearView:
     ) -> bool:
         """Take in what was received (the newest messages of each key); ``True`` if any state
         came. ``stamped`` is called with the world's wall stamp of every state taken in."""
-        del now
         got = False
         for tile, sub in self._subscriptions():
             items = sub.drain()
@@ -190,20 +208,22 @@ class NearView:
                 got = self.heard = True
                 if stamped is not None and msg.stamp > 0:
                     stamped(msg.stamp)
-                self._offer(msg, tile)
+                self._offer(msg, tile, now)
         return got
 
-    def _offer(self, msg: m.State, tile: TileId | None) -> None:
+    def _offer(self, msg: m.State, tile: TileId | None, now: float) -> None:
+        mine = self.agent_id in msg.ids
+        if mine and tile is not None:
+            self._seen = now  # a neighbourhood we follow has us (a repeat of a tick counts)
         if msg.tick <= self._done:
             return
         self._newest = max(self._newest, msg.tick)
-        if self.agent_id not in msg.ids:
+        if not mine:
             return
         if msg.tick in self._own and (tile is None or tile != self.pending):
             return  # the tick is here already (the tile being handed over to wins)
-        if tile is None:  # looking everywhere: one of ours, if it is (then it counts as such)
-            found = parse_near(msg.tile)
-            tile = found if found in self.subs else None
+        if msg.tick in self._own and tile is None:
+            return  # the full state while looking everywhere: a neighbourhood is preferred
         self._own[msg.tick] = msg
         if tile is not None:
             self._from[msg.tick] = tile
@@ -226,9 +246,10 @@ class NearView:
     def ready(self, now: float, lockstep: bool) -> m.State | None:
         """The newest message with the agent's body not driven yet (it holds the whole
         neighbourhood); ``None`` while none came."""
-        del now, lockstep
+        del lockstep
         if not self._own:
-            if self._newest - self._done >= LOST_TICKS:
+            silent = self._seen is not None and now - self._seen > LOST_SILENCE
+            if self._newest - self._done >= LOST_TICKS or silent:
                 self._look_everywhere(True)
             return None
         k = max(self._own)
@@ -238,9 +259,10 @@ class NearView:
         self._from.clear()
         self._done = k
         self.held = own
-        self._look_everywhere(False)
-        if came is not None and came != self.current and came in self.subs:
-            self._switch(came)  # the new tile brought our body: the hand-over is done
+        if came is not None:  # a neighbourhood of ours brought our body
+            self._look_everywhere(False)
+            if came == self.pending:
+                self._switch(came)  # the new tile: the hand-over is done
         return own
 
     def next_deadline(self, lockstep: bool) -> float:
@@ -277,6 +299,8 @@ class NearView:
     def covered(self, x: float, y: float) -> float:
         """Distance [m] from ``(x, y)`` to the edge of the 5 x 5 tiles of the message the
         peers come from (0 without one)."""
+        if self.held is not None and self.held.tile == "":
+            return math.inf  # the full state: every body
         tile = parse_near(self.held.tile) if self.held is not None else None
         if tile is None:
             return 0.0

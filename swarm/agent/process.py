@@ -378,7 +378,8 @@ class AgentProcess:
         clock, wall = self._world_clock, self.wall()
         if view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now)):
             self._last_state_wall = now
-        elif isinstance(view, NearView) and not view.heard and now - self._last_state_wall > 2.0:
+        elif (isinstance(view, NearView) and not view.heard and self._world_up
+              and now - self._last_state_wall > 2.0):  # fmt: skip
             # Nothing on the neighbourhood key (a router whose access control predates them?)
             # while the world is there: follow the tiles instead.
             log.warning("agent %s: no neighbourhood message in 2 s; following the tiles (does "
@@ -537,22 +538,23 @@ class AgentProcess:
                 v = np.zeros(2)
         # The world may hold this command for the period the safety filter assumed (the control
         # period, or the last interval between two commands when longer, as the filter's own
-        # period), then brakes until a newer one comes (swarm.wire.messages.Command.until).
-        hold = 1.0 / self._reply.rate
+        # period), then brakes until a newer one comes (swarm.wire.messages.Command.hold).
+        params = getattr(self._controller, "params", None)
+        hold = max(1.0 / self._reply.rate, float(getattr(params, "control_period", 0.0)))
         if self._sent and 0.0 < t_now - self._sent[-1][0] < 1.0:
             hold = max(hold, t_now - self._sent[-1][0])
         self._sent.append((t_now, v))
         horizon = latest.time - 2.0
         while len(self._sent) > 1 and self._sent[1][0] < horizon:
             self._sent.pop(0)
-        self._send(latest.tick, (float(v[0]), float(v[1])), "running", until=t_now + hold)
+        self._send(latest.tick, (float(v[0]), float(v[1])), "running", hold=hold)
         self.ticks_answered += 1
 
     def _send(
-        self, tick: int, v: tuple[float, float], status: str, reason: str = "", until: float = 0.0
+        self, tick: int, v: tuple[float, float], status: str, reason: str = "", hold: float = 0.0
     ) -> None:
         c = self.config
-        cmd = m.Command(c.id, max(tick, 0), v, status, reason, until)  # type: ignore[arg-type]
+        cmd = m.Command(c.id, max(tick, 0), v, status, reason, hold)  # type: ignore[arg-type]
         self.transport.publish(keys.cmd_key(c.world, c.id), m.encode(cmd))
 
     def _final(self, code: int, reason: str, now: float) -> None:

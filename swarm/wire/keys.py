@@ -6,9 +6,10 @@
 ``swarm/<w>/state/<tx>/<ty>``             world -> agents: ``State`` of the bodies in tile
                                           ``(tx, ty)`` (:mod:`swarm.wire.tiles`), each tick
 ``swarm/<w>/state/**``                    everything of the state: the full key and every tile
-``swarm/<w>/near/<tx>/<ty>``              world -> agents: ``State`` of the bodies in the 3 x 3
-                                          tiles around ``(tx, ty)`` (:mod:`swarm.wire.near`),
-                                          each tick, for every tile an agent is near
+``swarm/<w>/near/<tx>/<ty>``              world -> agents: ``State`` of the bodies in the 5 x 5
+                                          neighbourhood tiles around ``(tx, ty)``
+                                          (:mod:`swarm.wire.near`), each tick, for every
+                                          such tile someone subscribes to
 ``swarm/<w>/clock``                       world -> all: ``Clock`` (tick, time, tile count)
 ``swarm/<w>/cmd/<id>``                    agent -> world: :class:`~swarm.wire.messages.Command`
 ``swarm/<w>/spawn``                       queryable: ``SpawnRequest`` -> ``SpawnReply``

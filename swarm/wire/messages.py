@@ -137,10 +137,10 @@ class Command:
     """An agent's answer to state tick ``tick``: target ``velocity`` [m/s, world frame] and its
     ``status`` (``running``, ``arrived``, ``no_path``, ``gave_up``) with a ``reason``.
 
-    ``until`` [s, simulated]: the world's time up to which the velocity may be held (the hold
-    the agent's safety filter assumed: a command is safe for its control period, then the
-    robot must be able to brake); a realtime world brakes the robot from then on until a newer
-    command comes. 0: no bound (the world's own ``stale_after`` alone)."""
+    ``hold`` [s, simulated]: how long the world may apply the velocity from the tick it first
+    applies it (the hold the agent's safety filter assumed: a command is safe for its control
+    period, then the robot must be able to brake); a realtime world brakes the robot after that
+    until a newer command comes. 0: no bound (the world's own ``stale_after`` alone)."""
 
     TAG: ClassVar[str] = "cmd"
     id: str
@@ -148,7 +148,7 @@ class Command:
     velocity: tuple[float, float]
     status: AgentStatusWire = "running"
     reason: str = ""
-    until: float = 0.0
+    hold: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -333,7 +333,7 @@ def encode(msg: Message) -> bytes:
         return msgpack.packb(
             {"v": PROTOCOL_VERSION, "t": Command.TAG, "id": msg.id, "tick": msg.tick,
              "velocity": [float(v[0]), float(v[1])], "status": msg.status,
-             "reason": msg.reason, "until": float(msg.until)},
+             "reason": msg.reason, "hold": float(msg.hold)},
             use_bin_type=True,
         )  # fmt: skip
     out: dict[str, Any] = {"v": PROTOCOL_VERSION, "t": msg.TAG}
@@ -458,7 +458,7 @@ def _dec_cmd(d: dict[str, Any], tag: str) -> Command:
         velocity=f.pair(d, "velocity", tag),
         status=status,  # type: ignore[arg-type]
         reason=f.text(d, "reason", tag, ""),
-        until=f.number(d, "until", tag) if "until" in d else 0.0,
+        hold=max(0.0, f.number(d, "hold", tag)) if "hold" in d else 0.0,
     )
 
 
