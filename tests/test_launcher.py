@@ -21,7 +21,7 @@ THREE_FAR = "\n".join(
     f'[[agents]]\nid = "a{k + 1}"\nstart = [2.0, {3.0 + 4 * k}]\ngoal = [21.0, {3.0 + 4 * k}]\n'
     "max_speed = 0.5\n"
     for k in range(3)
-)  # 19 m at 0.5 m/s: about 40 s simulated, long enough to interrupt
+)  # 19 m at 0.5 m/s: about 40 s, long enough to interrupt (in realtime)
 
 
 def _all_driving(out: Path) -> bool:
@@ -38,7 +38,8 @@ def _start(
 ) -> tuple[subprocess.Popen[str], Path, list[tuple[int, int]]]:
     sc = write_scenario(tmp_path / "far.toml", THREE_FAR, time_limit=80)
     out = tmp_path / "run"
-    run = procs.swarm("run", str(sc), "--out", str(out), "--no-progress")
+    # realtime: 40 s of wall time to interrupt (in lockstep the run may end within 3 s)
+    run = procs.swarm("run", str(sc), "--out", str(out), "--no-progress", "--mode", "realtime")
     wait_for(lambda: _all_driving(out), 120, "every agent driving")
     tree = descendants(run.pid)  # the world and three agents, each in its own session
     assert len(tree) == 4, tree
