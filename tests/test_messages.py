@@ -136,6 +136,19 @@ def test_state_with_nan_or_wrong_length_rejected() -> None:
         m.decode(msgpack.packb(missing, use_bin_type=True))
 
 
+@pytest.mark.parametrize("bad", ["a\n", "a\nb", "", "x" * 65, "a b", 7, None, "\n", "é"], ids=repr)
+def test_state_with_a_bad_id_rejected(bad: object) -> None:
+    """Every id of a state is checked as one key chunk (one pass over the joined ids: an id
+    with a newline in it must not pass as two)."""
+    d = msgpack.unpackb(m.encode(_state()))
+    ids = list(d["ids"])
+    ids[1] = bad
+    with pytest.raises(m.MessageError, match="valid ids"):
+        m.decode(msgpack.packb(dict(d, ids=ids), use_bin_type=True))
+    ok = dict(d, ids=[*ids[:1], "x" * 64, *ids[2:]])
+    assert m.decode(msgpack.packb(ok, use_bin_type=True)).ids[1] == "x" * 64  # type: ignore[union-attr]
+
+
 def test_drop_counter_counts_per_reason(caplog: pytest.LogCaptureFixture) -> None:
     c = m.DropCounter("t")
     for data in (b"", b"", _raw(v=9)):
@@ -168,3 +181,14 @@ def test_map_data_carries_a_grid_exactly() -> None:
     out = back.to_grid()
     assert np.array_equal(out.occupied, grid.occupied)
     assert (out.resolution, out.origin, out.source) == (0.25, (1.5, -2.0), "g.png")
+
+
+def test_the_command_fast_path_writes_every_field() -> None:
+    """``encode`` writes a Command field by field (the one message every agent sends a tick):
+    every field of the dataclass is on the wire, and it decodes to itself."""
+    from dataclasses import fields
+
+    cmd = m.Command("a1", 7, (0.5, -0.25), "gave_up", "why", hold=0.05)
+    d = msgpack.unpackb(m.encode(cmd))
+    assert set(d) - {"v", "t"} == {f.name for f in fields(m.Command)}
+    assert m.decode(m.encode(cmd)) == cmd

@@ -23,11 +23,12 @@ signal says nothing: to its agents it is gone, and they wait for it to come back
 
 An agent whose token disappears is ``lost`` (``failed`` when the schedule made it fail), its
 body parked where it stops: a dead robot does not vanish. Arrived agents are parked too. In
-realtime a running agent whose commands stop is braked to zero after ``stale_after`` [s, wall]
-(a robot's watchdog) and declared ``lost`` after ``silence_timeout``: a second signal besides
-its liveliness token. A lost agent whose token comes back (a frozen process resumed) is not
-re-admitted: the world repeats the ``lost`` event ("declared lost") and keeps its body parked;
-the agent exits 3 when it sees that.
+realtime a running agent whose commands stop is braked to zero once its last command was
+applied for its ``hold`` (what its safety filter assumed), at the latest after ``stale_after``
+[s, wall] (a robot's watchdog), and declared ``lost`` after ``silence_timeout``: a second
+signal besides its liveliness token. A lost agent whose token comes back (a frozen process
+resumed) is not re-admitted: the world repeats the ``lost`` event ("declared lost") and keeps
+its body parked; the agent exits 3 when it sees that.
 """
 
 from __future__ import annotations
@@ -119,7 +120,9 @@ class WorldProcess:
         self._last_beat = -math.inf
         self._spawned_wall: float | None = None  # a spawn answered: repeat the tick soon
         self._held = False  # the last poll held the boundary (for the schedule)
-        self._states = StateBroadcast(transport, w, config.grid.origin, config.tile_edge())
+        self._states = StateBroadcast(
+            transport, w, config.grid.origin, config.tile_edge(), config.near_edge()
+        )
         self._rows: list[NDArray[np.float64]] = []
         self._index: dict[str, int] = {}
         self._started_wall = time.monotonic()
@@ -222,6 +225,7 @@ class WorldProcess:
             a.answered = msg.tick
             a.last_wall = now
             a.velocity = msg.velocity
+            a.hold, a.applied_from = msg.hold, None
             a.waiting = msg.status == "running" and msg.reason.startswith("no path")
             if msg.status == "arrived":
                 self._finish(a, "arrived", "arrived")
@@ -473,6 +477,7 @@ class WorldProcess:
                         realtime_factor=cfg.realtime_factor,
                         tile_size=self._states.tile_size,
                         tile_origin=self._states.origin,
+                        near_size=self._states.near_size,
                     )
                 )
             )
@@ -550,8 +555,13 @@ class WorldProcess:
         for a in self._running():
             fresh = a.answered >= 0 and (
                 a.answered == self.tick
-                or (cfg.mode == "realtime" and now - a.last_wall <= cfg.stale_after)
+                or (
+                    cfg.mode == "realtime"
+                    and now - a.last_wall <= cfg.stale_after
+                    and a.holds(self.time)
+                )
             )
+            a.applied_from = self.time if fresh and a.applied_from is None else a.applied_from
             ids.append(a.id)
             vel.append(a.velocity if fresh else (0.0, 0.0))
         mover_ids, mover_vel = self.movers.commands(self.world, 1.0 / cfg.rate)

@@ -16,6 +16,7 @@ The key expressions live in :mod:`swarm.wire.keys`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Union
 
@@ -134,7 +135,12 @@ class State:
 @dataclass(frozen=True)
 class Command:
     """An agent's answer to state tick ``tick``: target ``velocity`` [m/s, world frame] and its
-    ``status`` (``running``, ``arrived``, ``no_path``, ``gave_up``) with a ``reason``."""
+    ``status`` (``running``, ``arrived``, ``no_path``, ``gave_up``) with a ``reason``.
+
+    ``hold`` [s, simulated]: how long the world may apply the velocity from the tick it first
+    applies it (the hold the agent's safety filter assumed: a command is safe for its control
+    period, then the robot must be able to brake); a realtime world brakes the robot after that
+    until a newer command comes. 0: no bound (the world's own ``stale_after`` alone)."""
 
     TAG: ClassVar[str] = "cmd"
     id: str
@@ -142,6 +148,7 @@ class Command:
     velocity: tuple[float, float]
     status: AgentStatusWire = "running"
     reason: str = ""
+    hold: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -170,9 +177,10 @@ class SpawnReply:
     [simulated s per wall s] of a realtime world; ``neighbour_radius`` [m] the default
     neighbour radius of the world's agents (``swarm.control.neighbours``); ``tile_size`` [m]
     and ``tile_origin`` [m, world frame] of the spatial key space (:mod:`swarm.wire.tiles`;
-    ``tile_size`` 0: the world publishes only the full state). A refusal says why in
-    ``reason``; ``bad_input`` when the request itself is wrong (start or goal outside the map or
-    in an inflated obstacle, a bad radius: the agent exits 2, as ``swarm plan`` does)."""
+    ``tile_size`` 0: the world publishes only the full state); ``near_size`` [m] of its
+    neighbourhood tiles (:mod:`swarm.wire.near`; 0: none, follow the tiles). A refusal says
+    why in ``reason``; ``bad_input`` when the request itself is wrong (start or goal outside the
+    map or in an inflated obstacle, a bad radius: the agent exits 2, as ``swarm plan`` does)."""
 
     TAG: ClassVar[str] = "spawned"
     id: str
@@ -191,6 +199,7 @@ class SpawnReply:
     tile_size: float = 0.0
     tile_origin: tuple[float, float] = (0.0, 0.0)
     bad_input: bool = False
+    near_size: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -319,6 +328,14 @@ _WIRE_DTYPE = {np.dtype(np.uint8).char: "<u1", np.dtype(np.uint32).char: "<u4"}
 
 def encode(msg: Message) -> bytes:
     """The wire bytes of ``msg`` (msgpack map with the protocol version and type tag)."""
+    if type(msg) is Command:  # every agent sends one a tick: the fields written out
+        v = msg.velocity
+        return msgpack.packb(
+            {"v": PROTOCOL_VERSION, "t": Command.TAG, "id": msg.id, "tick": msg.tick,
+             "velocity": [float(v[0]), float(v[1])], "status": msg.status,
+             "reason": msg.reason, "hold": float(msg.hold)},
+            use_bin_type=True,
+        )  # fmt: skip
     out: dict[str, Any] = {"v": PROTOCOL_VERSION, "t": msg.TAG}
     for fld in fields(msg):
         value = getattr(msg, fld.name)
@@ -360,14 +377,30 @@ def decode(data: bytes) -> Message:
         raise MessageError("field", f"{tag}: {exc}") from None
 
 
+_IDS = re.compile(r"(?:[A-Za-z0-9_.\-]{1,64}\n)*")
+
+
+def _valid_ids(ids: list[Any]) -> bool:
+    """Whether every item is a valid id (:data:`swarm.wire.keys.NAME_PATTERN`), in one pass of
+    a regular expression over the ids joined by newlines (no valid id has one: a string with
+    one adds a separator, so the count is checked; ``join`` refuses what is not a string)."""
+    if not ids:
+        return True
+    try:
+        joined = "\n".join(ids) + "\n"
+    except TypeError:
+        return False
+    return joined.count("\n") == len(ids) and _IDS.fullmatch(joined) is not None
+
+
 def _dec_state(d: dict[str, Any], tag: str) -> State:
     """A state, decoded the fast way (it is the one message every agent reads many times a
     tick): the three float fields are checked for NaN/inf together, and the arrays go into the
     message as the read-only views they already are."""
     ids = f.need(d, "ids", list, tag)
-    if not all(isinstance(i, str) and _NAME.match(i) for i in ids):
-        raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
     n = len(ids)
+    if not _valid_ids(ids):
+        raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
     flags = f.need(d, "flags", bytes, tag)
     if len(flags) != n:
         raise MessageError("field", f"{tag}: field 'flags' has {len(flags)} bytes, want {n}")
@@ -425,6 +458,7 @@ def _dec_cmd(d: dict[str, Any], tag: str) -> Command:
         velocity=f.pair(d, "velocity", tag),
         status=status,  # type: ignore[arg-type]
         reason=f.text(d, "reason", tag, ""),
+        hold=max(0.0, f.number(d, "hold", tag)) if "hold" in d else 0.0,
     )
 
 
@@ -473,6 +507,7 @@ def _dec_spawned(d: dict[str, Any], tag: str) -> SpawnReply:
         tile_size=f.number(d, "tile_size", tag) if "tile_size" in d else 0.0,
         tile_origin=f.pair(d, "tile_origin", tag) if "tile_origin" in d else (0.0, 0.0),
         bad_input=bool(f.need(d, "bad_input", bool, tag)) if "bad_input" in d else False,
+        near_size=f.number(d, "near_size", tag) if "near_size" in d else 0.0,
     )
 
 
