@@ -211,6 +211,9 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, on_term)
+    # SIGINT explicitly too: a run started in the background of a shell inherits SIGINT ignored
+    # (Python then installs no KeyboardInterrupt), and `kill -INT` must still end it
+    old_int = signal.signal(signal.SIGINT, on_term)
     transport = None
     sim_t = 0.0  # [s] the newest simulated time seen
     try:
@@ -309,6 +312,7 @@ def launch(scenario: Scenario, options: LaunchOptions) -> dict[str, object]:
             transport.close()
         children.end_all()
         signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGINT, old_int)
 
 
 def _world_died(
