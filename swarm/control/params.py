@@ -142,8 +142,9 @@ class DipoleFlowParams(DipoleParams):
         gap_influence: its range [m of surface gap].
         pass_on_right: add :func:`~swarm.control.dipole_field.pass_right`, turning the repulsion
             of peers ahead toward the agent's right (breaks the symmetric head-on deadlock).
-        pass_gain: its gain [-] (1 = turned by up to 45 degrees; 2, issue 11: crossings
-            organise into one right-hand rotation early instead of a knot at the centre).
+        pass_gain: its gain [-] (1 = turned by up to 45 degrees; 2 in issue 11, when the field
+            still slowed the agent; 1 with ``steer_only`` and ``anticipate``, issue 11: the
+            circles keep their rotation and random crossings take shorter paths).
         speed_from_field: speed ``v_max * min(1, |F|)`` instead of ``v_max`` (eq. (3) before
             normalisation): an agent whose flow is cancelled by repulsion slows down instead of
             darting along a direction that flips every tick.
@@ -192,6 +193,24 @@ class DipoleFlowParams(DipoleParams):
         conflict_horizon: [s].
         conflict_clearance: [m of surface gap].
         conflict_near: [m of surface gap].
+        steer_only: the part of the peers' summed force (``F_dip``) that opposes the heading is
+            dropped: the peers' field turns the agent but never slows it; braking is left to the
+            safety filter, which brakes only for a gap that really closes (issue 11: most of the
+            field's slow-down came from peers that would have passed; also no zero-velocity
+            equilibrium of flow against repulsion, the knots).
+        anticipate: add :func:`~swarm.control.controllers.dipole_flow.anticipation` to the
+            velocity before the filter: for every peer whose predicted closest approach (both
+            at their current intended velocities) leaves less than ``anticipation_clearance``
+            of surface gap within ``anticipation_horizon``, the agent's share of the velocity
+            change that would make it that wide, spread over the time left (early and small
+            instead of late and large; the time-to-collision idea of Karamouzas et al. 2014 and
+            the reciprocity of ORCA, as a field term).
+        anticipation_horizon: [s].
+        anticipation_clearance: [m of surface gap].
+        anticipation_share: the share [-] of a moving peer's conflict the agent takes (0.5:
+            the peer takes the other half); a peer at rest is the agent's alone (1).
+        anticipation_tau: floor [s] on the time left in that correction (bounds it at
+            ``R / tau`` near contact).
     """
 
     rho: float = 0.2
@@ -204,7 +223,7 @@ class DipoleFlowParams(DipoleParams):
     gap_gain: float = 0.01
     gap_influence: float = 0.8
     pass_on_right: bool = True
-    pass_gain: float = 2.0
+    pass_gain: float = 1.0
     speed_from_field: bool = True
     goal_braking: bool = True
     goal_accel: float = 1.5
@@ -227,6 +246,12 @@ class DipoleFlowParams(DipoleParams):
     conflict_horizon: float = 3.0
     conflict_clearance: float = 0.3
     conflict_near: float = 0.2
+    steer_only: bool = True
+    anticipate: bool = True
+    anticipation_horizon: float = 4.0
+    anticipation_clearance: float = 0.2
+    anticipation_share: float = 0.5
+    anticipation_tau: float = 0.5
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -234,6 +259,8 @@ class DipoleFlowParams(DipoleParams):
             self,
             "conflict_horizon",
             "conflict_clearance",
+            "anticipation_horizon",
+            "anticipation_tau",
             "gap_influence",
             "goal_accel",
             "brake_accel",
@@ -244,7 +271,14 @@ class DipoleFlowParams(DipoleParams):
             "recovery_time",
         )
         non_negative(
-            self, "gap_gain", "pass_gain", "safety_margin", "obstacle_margin", "conflict_near"
+            self,
+            "gap_gain",
+            "pass_gain",
+            "safety_margin",
+            "obstacle_margin",
+            "conflict_near",
+            "anticipation_clearance",
+            "anticipation_share",
         )
 
 

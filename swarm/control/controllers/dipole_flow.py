@@ -34,9 +34,12 @@ class DipoleFlowController(PaperDipoleFlowController):
     2. path term with progress tracking, plus the obstacle repulsion (``F_flow``);
     3. per peer: eq. (2) with a bounded near field (the peer's moment weighted by the
        predicted conflict, ``conflict_gate``), its attraction removed, plus the gap repulsion,
-       plus the pass-on-the-right term; faded near the goal; summed (``F_dip``);
+       plus the pass-on-the-right term; faded near the goal; summed (``F_dip``); with
+       ``steer_only`` its part opposing the heading dropped (the peers turn, the filter brakes);
     4. deadlock recovery: a side-step to the right is added to the unit flow while active;
-    5. ``F = alpha unit(F_flow) + beta F_dip``; velocity ``speed * F / max(|F|, 1)``;
+    5. ``F = alpha unit(F_flow) + beta F_dip``; velocity ``speed * F / max(|F|, 1)``, plus the
+       agent's share of the change that clears every predicted conflict (``anticipate``,
+       :func:`anticipation`), within the speed limit;
     6. the safety filter limits every closing speed to what can still be braked.
 
     A non-finite result becomes a zero command.
@@ -230,6 +233,8 @@ class DipoleFlowController(PaperDipoleFlowController):
         flow = self.flow_vector(me)
         heading = _unit(flow)
         f_dip = self._dipole_sum_arrays(me, pos, vel, radii, heading) if len(pos) else np.zeros(2)
+        if p.steer_only:
+            f_dip = f_dip - min(float(f_dip[0] * heading[0] + f_dip[1] * heading[1]), 0.0) * heading
         unit_flow = heading
         if self._recovering(me, t):
             unit_flow = _unit(heading + np.array([heading[1], -heading[0]]))
@@ -241,6 +246,15 @@ class DipoleFlowController(PaperDipoleFlowController):
             v = self.speed(me) * total / max(norm, 1.0)
         else:
             v = self.speed(me) * total / norm
+        if p.anticipate and len(pos):
+            v = v + anticipation(
+                me.position, v, me.radius, pos, vel, radii, heading,
+                p.anticipation_horizon, p.anticipation_clearance, p.anticipation_share,
+                p.anticipation_tau,
+            )  # fmt: skip
+            sp = float(np.hypot(v[0], v[1]))
+            if sp > me.max_speed:
+                v = v * (me.max_speed / sp)
         if p.safety_filter:
             v = self._filter_arrays(me, pos, radii, ages, v, period)
         if not np.all(np.isfinite(v)):
@@ -320,6 +334,47 @@ def conflict_weights(
     w = np.clip((2.0 * clearance - miss) / max(clearance, 1e-9), 0.0, 1.0)
     gap_now = np.hypot(d[:, 0], d[:, 1]) - radius - radii
     out: FloatArray = np.where(gap_now < near, 1.0, w)
+    return out
+
+
+def anticipation(
+    position: FloatArray,
+    v_des: FloatArray,
+    radius: float,
+    pos: FloatArray,
+    vel: FloatArray,
+    radii: FloatArray,
+    heading: FloatArray,
+    horizon: float,
+    clearance: float,
+    share: float,
+    tau: float,
+) -> FloatArray:
+    """The velocity correction (2,) [m/s] that would take this agent's share of every predicted
+    conflict out of it (``anticipate``).
+
+    For peer j: relative position ``d = p - p_j``, velocity ``u = v_des - v_j``; closest approach
+    at ``t* = -d.u / |u|^2`` (conflicts only for ``0 < t* <= horizon``), miss vector
+    ``e = d + u t*``. With ``R = r + r_j + clearance``, a miss ``|e| < R`` is a conflict: moving
+    by ``dv`` along ``e / |e|`` adds ``|dv| t*`` to the miss, so the correction is
+    ``share (R - |e|) / max(t*, tau)`` along it (``share`` for a moving peer, which is expected to
+    do the rest, 1 for one at rest). A dead-on conflict (``|e|`` ~ 0) turns to the right of
+    ``heading``, the pass-on-the-right rule."""
+    d = np.asarray(position, dtype=np.float64)[None, :] - pos
+    u = np.asarray(v_des, dtype=np.float64)[None, :] - vel
+    uu = np.einsum("ij,ij->i", u, u)
+    t = np.where(uu > 1e-9, -np.einsum("ij,ij->i", d, u) / np.maximum(uu, 1e-9), 0.0)
+    e = d + u * t[:, None]
+    miss = np.hypot(e[:, 0], e[:, 1])
+    big_r = radius + radii + clearance
+    act = (t > 0.0) & (t <= horizon) & (miss < big_r)
+    if not act.any():
+        return np.zeros(2)
+    right = np.array([heading[1], -heading[0]])
+    n = np.where(miss[:, None] > 1e-3, e / np.maximum(miss, 1e-3)[:, None], right[None, :])
+    still = np.hypot(vel[:, 0], vel[:, 1]) < 0.05
+    k = np.where(still, 1.0, share) * (big_r - miss) / np.maximum(t, tau)
+    out: FloatArray = np.sum(np.where(act[:, None], k[:, None] * n, 0.0), axis=0)
     return out
 
 
