@@ -50,15 +50,16 @@ def test_exact_head_on_in_a_corridor_both_arrive_without_contact() -> None:
 
 
 def test_head_on_without_symmetry_breaking_never_passes() -> None:
-    # pass-on-the-right and the side-step of the deadlock recovery are the two symmetry
-    # breakers; without them the encounter stays on the centre line and the safety filter holds
-    # them face to face (the literal livelock, now without contact). Rounding noise lets them
-    # slide past eventually (after ~28 s here), far beyond the 21 s of the default.
+    # pass-on-the-right, the side-step of the deadlock recovery and the dead-on rule of the
+    # anticipation (turn right) are the symmetry breakers; without them the encounter stays on
+    # the centre line and the safety filter holds them face to face (the literal livelock, now
+    # without contact). Rounding noise lets them slide past eventually (after ~28 s here), far
+    # beyond the 21 s of the default.
     r = run(
         CORRIDOR,
         headon(),
         limit=24.0,
-        params={"pass_on_right": False, "deadlock_recovery": False},
+        params={"pass_on_right": False, "deadlock_recovery": False, "anticipate": False},
     )
     assert r.arrived == 0
     assert (r.agent_agent, r.agent_obstacle) == (0, 0)
@@ -79,10 +80,19 @@ def test_parked_robot_on_the_path_is_passed_without_contact() -> None:
 
 
 def test_parked_robot_is_hit_without_the_gap_term_and_the_filter() -> None:
-    # zero velocity = zero moment: eq. (2) cannot see it; without the gap repulsion and the
-    # safety filter the agent drives into it
-    r = run(CORRIDOR, parked_on_path(), params={"see_stationary": False, "safety_filter": False})
+    # zero velocity = zero moment: eq. (2) cannot see it; without the gap repulsion, the
+    # anticipation and the safety filter the agent drives into it
+    off = {"see_stationary": False, "safety_filter": False, "anticipate": False}
+    r = run(CORRIDOR, parked_on_path(), params=off)
     assert r.agent_agent >= 1
+
+
+def test_the_anticipation_alone_passes_a_parked_robot() -> None:
+    # the same without the gap repulsion and the filter, but with the anticipation: the predicted
+    # miss of a robot at rest is the agent's alone to widen, early enough to pass it clean
+    off = {"see_stationary": False, "safety_filter": False, "anticipate": True}
+    r = run(CORRIDOR, parked_on_path(), params=off)
+    assert (r.arrived, r.total, r.agent_agent, r.agent_obstacle) == (1, 1, 0, 0)
 
 
 # ------------------------------------------------------------------ followers

@@ -198,6 +198,12 @@ class DipoleFlowParams(DipoleParams):
             safety filter, which brakes only for a gap that really closes (issue 11: most of the
             field's slow-down came from peers that would have passed; also no zero-velocity
             equilibrium of flow against repulsion, the knots).
+        steer_only_clearance: ``steer_only`` acts only where the agent is at least this far
+            [m] from every static obstacle (surface to surface; 0 = everywhere). In a door or a
+            corridor a swerve has no room and slowing for the stream from the other side is how
+            the two take turns: there the field slows as before (doorway: with ``steer_only``
+            everywhere 1 of 10 seeds left 4 agents short and the makespan doubled; 1.0 m, the
+            default obstacle influence, gave 20.7 s and no deadlock on 4 seeds).
         anticipate: add :func:`~swarm.control.controllers.dipole_flow.anticipation` to the
             velocity before the filter: for every peer whose predicted closest approach (both
             at their current intended velocities) leaves less than ``anticipation_clearance``
@@ -247,6 +253,7 @@ class DipoleFlowParams(DipoleParams):
     conflict_clearance: float = 0.3
     conflict_near: float = 0.2
     steer_only: bool = True
+    steer_only_clearance: float = 1.0
     anticipate: bool = True
     anticipation_horizon: float = 4.0
     anticipation_clearance: float = 0.2
@@ -279,6 +286,7 @@ class DipoleFlowParams(DipoleParams):
             "conflict_near",
             "anticipation_clearance",
             "anticipation_share",
+            "steer_only_clearance",
         )
 
 

@@ -190,6 +190,14 @@ class DipoleFlowController(PaperDipoleFlowController):
             out = out * min(1.0, me.distance_to_goal / p.slow_radius)
         return out
 
+    def _in_the_open(self, me: AgentState) -> bool:
+        """Whether the agent is at least ``steer_only_clearance`` [m] clear of every static
+        obstacle (always, for 0)."""
+        c = self.params.steer_only_clearance
+        if c <= 0.0:
+            return True
+        return float(self.obstacles.distance(me.position.reshape(1, 2))[0]) - me.radius >= c
+
     # -- 5. speed
     def speed(self, me: AgentState) -> float:
         """``v_max`` far from the goal; near it ``sqrt(2 goal_accel d)`` (``goal_braking``)
@@ -233,7 +241,7 @@ class DipoleFlowController(PaperDipoleFlowController):
         flow = self.flow_vector(me)
         heading = _unit(flow)
         f_dip = self._dipole_sum_arrays(me, pos, vel, radii, heading) if len(pos) else np.zeros(2)
-        if p.steer_only:
+        if p.steer_only and self._in_the_open(me):
             f_dip = f_dip - min(float(f_dip[0] * heading[0] + f_dip[1] * heading[1]), 0.0) * heading
         unit_flow = heading
         if self._recovering(me, t):
