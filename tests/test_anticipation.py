@@ -49,8 +49,19 @@ def test_dead_on_conflicts_turn_right_and_clear_ones_give_nothing() -> None:
     np.testing.assert_allclose(_correction([12.0, 0.0], [-1.0, 0.0]), 0.0)  # 6 s away
 
 
-def _command(params: dict[str, float | bool], peer: list[float], v_peer: list[float]) -> np.ndarray:
-    ctrl = make_controller("dipole-flow", path=_Waypoints([[2.0, 5.0], [22.0, 5.0]]), grid=OPEN,
+def _wall_above() -> OccupancyGrid:
+    occ = np.zeros((100, 240), dtype=bool)
+    occ[56:58, :] = True  # a wall at y in [5.6, 5.8]: 0.3 m of clearance for the agent at y = 5
+    return OccupancyGrid(occ, resolution=0.1)
+
+
+def _command(
+    params: dict[str, float | bool],
+    peer: list[float],
+    v_peer: list[float],
+    grid: OccupancyGrid = OPEN,
+) -> np.ndarray:
+    ctrl = make_controller("dipole-flow", path=_Waypoints([[2.0, 5.0], [22.0, 5.0]]), grid=grid,
                            params=params)  # fmt: skip
     me = AgentState("a", np.array([6.0, 5.0]), np.array([1.0, 0.0]), 0.3, 1.0,
                     np.array([22.0, 5.0]))  # fmt: skip
@@ -75,3 +86,18 @@ def test_steer_only_keeps_the_speed_that_the_peers_field_took() -> None:
     assert np.hypot(*slowed) < 0.9
     np.testing.assert_allclose(np.hypot(*kept), 1.0, atol=1e-9)
     assert kept[1] < -0.1 and kept[0] > slowed[0]
+
+
+def test_near_a_wall_the_field_slows_as_before() -> None:
+    # the same peer with a wall 0.3 m beside the agent: within steer_only_clearance (1 m) the
+    # opposing part of the field is kept, as without steer_only (a door: the streams take turns)
+    walled = _wall_above()
+    base = {"anticipate": False, "safety_filter": False}
+    near = _command({**base, "steer_only": True}, [6.9, 5.1], [0.0, 0.0], walled)
+    literal = _command({**base, "steer_only": False}, [6.9, 5.1], [0.0, 0.0], walled)
+    np.testing.assert_allclose(near, literal, atol=1e-12)
+    assert np.hypot(*near) < 0.95
+    everywhere = _command(
+        {**base, "steer_only": True, "steer_only_clearance": 0.0}, [6.9, 5.1], [0.0, 0.0], walled
+    )
+    np.testing.assert_allclose(np.hypot(*everywhere), 1.0, atol=1e-9)
