@@ -311,3 +311,34 @@ def test_a_hand_over_given_up_drops_its_tile() -> None:
     assert set(view.subs) == {(1, 1), (2, 1)} and view.pending == (2, 1)
     view.follow(8.5, 6.0, 2)  # back within 1 m of (1, 1)
     assert set(view.subs) == {(1, 1)} and view.pending is None and view.current == (1, 1)
+
+
+@pytest.mark.parametrize("kind", ["near", "tiles"])
+def test_what_came_before_the_world_went_does_not_pass_for_its_return(kind: str) -> None:
+    """A tick received but not driven when the world's token went (its last broadcast, still
+    in flight) is dropped with the rest: it once made an agent "resume" a world that was gone,
+    then wait forever on a new world's states without its body. Only states with the agent's
+    body count as the world being there (``mine``)."""
+    from swarm.agent.tiles import TileView
+
+    bus = InProcBus()
+    world = _world(bus)
+    me = bus.endpoint()
+    view: NearView | TileView
+    if kind == "near":
+        view = NearView(me, "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
+    else:
+        view = TileView(me, "w", "me", size=8.0, origin=ORIGIN, reach=6.0)
+        world.tile_size, world.near_size = 8.0, 0.0
+    drops = m.DropCounter("t")
+    view.follow(5.0, 5.0, -2)
+    world.publish(_tick(7, (5.0, 5.0), np.array([[6.0, 5.0]])))
+    view.receive(drops, 0.0)
+    assert view.mine == 1
+    view.discard()  # the world's token went
+    assert view.ready(0.0, lockstep=False) is None
+    other = m.State(0, 0.0, ("p0",), [[6.0, 5.0]], [[0.0, 0.0]], [0.3],
+                    np.full(1, m.FLAG_ACTIVE, dtype=np.uint8))  # fmt: skip
+    world.publish(other)  # a new world, without our body (not spawned there yet)
+    view.receive(drops, 0.1)
+    assert view.mine == 1 and view.ready(0.1, lockstep=False) is None

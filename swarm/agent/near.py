@@ -95,6 +95,7 @@ class NearView:
         self._all: Subscription | None = None
         self._closed_traffic = [0, 0]
         self.heard = False  # any neighbourhood message came
+        self.mine = 0  # states with our body received (any tick)
         self._seen: float | None = None  # wall time [s] a neighbourhood we follow last had us
 
     # ------------------------------------------------------------------ subscriptions
@@ -213,6 +214,7 @@ class NearView:
 
     def _offer(self, msg: m.State, tile: TileId | None, now: float) -> None:
         mine = self.agent_id in msg.ids
+        self.mine += int(mine)  # a state with our body (a repeat counts): the world has us
         if mine and tile is not None:
             self._seen = now  # a neighbourhood we follow has us (a repeat of a tick counts)
         if msg.tick <= self._done:
@@ -229,9 +231,12 @@ class NearView:
             self._from[msg.tick] = tile
 
     def discard(self) -> None:
-        """Drop what was received and not taken in yet (sent before the world went)."""
+        """Drop what was received and not taken in yet, and the ticks not driven yet (sent
+        before the world went: they must not pass for its coming back)."""
         for _tile, sub in self._subscriptions():
             sub.drain()
+        self._own.clear()
+        self._from.clear()
         self.foreign = False
 
     def forget(self) -> None:

@@ -376,7 +376,9 @@ class AgentProcess:
         view = self._view
         assert view is not None and self._reply is not None
         clock, wall = self._world_clock, self.wall()
-        if view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now)):
+        mine = view.mine
+        view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now))
+        if view.mine > mine:  # states with our body: the world (ours) is there
             self._last_state_wall = now
         elif (isinstance(view, NearView) and not view.heard and self._world_up
               and now - self._last_state_wall > 2.0):  # fmt: skip

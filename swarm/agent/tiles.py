@@ -152,6 +152,7 @@ class TileView:
         self._newest = -1  # newest tick of any part
         self._done = -1  # last tick handed out
         self.foreign = False  # a full state without our body came after we drove: another world
+        self.mine = 0  # states with our body received (any tick)
         self._anchor: tuple[float, float] | None = None
         self._all: Subscription | None = None  # every tile (or the full state)
         self._without_own = 0
@@ -266,6 +267,8 @@ class TileView:
         return got
 
     def _offer(self, msg: m.State, now: float) -> None:
+        if self.agent_id in msg.ids:
+            self.mine += 1  # a state with our body (a repeat counts): the world has us
         if msg.tick <= self._done:
             return  # a repeat of a tick already driven
         self._newest = max(self._newest, msg.tick)
@@ -276,9 +279,12 @@ class TileView:
             self._own[msg.tick] = (msg, now)
 
     def discard(self) -> None:
-        """Drop what was received and not taken in yet (sent before the world went)."""
+        """Drop what was received and not taken in yet, and the ticks not driven yet (sent
+        before the world went: they must not pass for its coming back)."""
         for sub in self._subscriptions():
             sub.drain()
+        self._own.clear()
+        self._latest.clear()
         self.foreign = False
 
     def forget(self) -> None:
