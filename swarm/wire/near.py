@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.wire.messages import FLAG_MOVER, PROTOCOL_VERSION, State
-from swarm.wire.tiles import TileId, tile_name, tiles_of
+from swarm.wire.tiles import TileId, by_tile, tile_name, tiles_of
 
 __all__ = ["NEAR_PREFIX", "NEAR_SPAN", "encode_near", "near_name", "near_tiles", "parse_near"]
 
@@ -93,9 +93,7 @@ def encode_near(
         centres = centres[[wanted((int(a), int(b))) for a, b in centres.tolist()]]
     if len(centres) == 0:
         return []
-    t = tiles_of(state.positions, origin, size)
-    rows = np.lexsort((t[:, 1], t[:, 0]))  # stable: body order within a tile
-    ts = t[rows]
+    ts, (ids, pos, vel, rad, flags, order) = by_tile(state, origin, size)
     r = NEAR_SPAN
     lo = np.minimum(ts.min(axis=0), centres.min(axis=0)) - r
     width = int(max(ts[:, 1].max(), centres[:, 1].max()) - lo[1]) + 2 * r + 1
@@ -107,12 +105,6 @@ def encode_near(
         first = np.searchsorted(codes, (cx + dx) * width + cy - r, side="left")
         last = np.searchsorted(codes, (cx + dx) * width + cy + r, side="right")
         spans.append((first, last))
-    order = np.asarray(state.order, dtype="<u4")[rows].tobytes()
-    pos = np.ascontiguousarray(state.positions[rows], dtype="<f8").tobytes()
-    vel = np.ascontiguousarray(state.velocities[rows], dtype="<f8").tobytes()
-    rad = np.ascontiguousarray(state.radii[rows], dtype="<f8").tobytes()
-    flags = np.ascontiguousarray(state.flags[rows], dtype="<u1").tobytes()
-    ids = [state.ids[i] for i in rows]
     total = len(centres)
     out: list[tuple[TileId, bytes]] = []
     for k in range(total):

@@ -35,6 +35,7 @@ from swarm.wire.messages import PROTOCOL_VERSION, State
 __all__ = [
     "NEAR_REACH",
     "TileId",
+    "by_tile",
     "encode_tiles",
     "near_bit",
     "near_masks",
@@ -135,6 +136,25 @@ def tiles_within(px: float, py: float, radius: float, origin: tuple[float, float
     }
 
 
+def by_tile(
+    state: State, origin: tuple[float, float], size: float
+) -> tuple[NDArray[np.int64], tuple[list[str], bytes, bytes, bytes, bytes, bytes]]:
+    """The bodies of ``state`` sorted by tile (ascending ``(tx, ty)``, the body order within a
+    tile): their tiles (N, 2) and the wire columns ``ids, positions, velocities, radii, flags,
+    order`` (little-endian bytes, row by row), which a message of rows ``a:b`` slices."""
+    t = tiles_of(state.positions, origin, size)
+    rows = np.lexsort((t[:, 1], t[:, 0]))  # stable: body order within a tile
+    cols = (
+        [state.ids[i] for i in rows],
+        np.ascontiguousarray(state.positions[rows], dtype="<f8").tobytes(),
+        np.ascontiguousarray(state.velocities[rows], dtype="<f8").tobytes(),
+        np.ascontiguousarray(state.radii[rows], dtype="<f8").tobytes(),
+        np.ascontiguousarray(state.flags[rows], dtype="<u1").tobytes(),
+        np.asarray(state.order, dtype="<u4")[rows].tobytes(),
+    )
+    return t[rows], cols
+
+
 def encode_tiles(
     state: State,
     origin: tuple[float, float],
@@ -151,19 +171,11 @@ def encode_tiles(
     n = len(state.ids)
     if n == 0:
         return []
-    t = tiles_of(state.positions, origin, size)
-    rows = np.lexsort((t[:, 1], t[:, 0]))  # stable: body order within a tile
-    ts = t[rows]
+    ts, (ids, pos, vel, rad, flags, order) = by_tile(state, origin, size)
     starts = np.flatnonzero(np.r_[True, np.any(ts[1:] != ts[:-1], axis=1)])
     ends = np.r_[starts[1:], n]
     distinct = ts[starts]
     masks = near_masks(distinct)
-    order = np.asarray(state.order, dtype="<u4")[rows].tobytes()
-    pos = np.ascontiguousarray(state.positions[rows], dtype="<f8").tobytes()
-    vel = np.ascontiguousarray(state.velocities[rows], dtype="<f8").tobytes()
-    rad = np.ascontiguousarray(state.radii[rows], dtype="<f8").tobytes()
-    flags = np.ascontiguousarray(state.flags[rows], dtype="<u1").tobytes()
-    ids = [state.ids[i] for i in rows]
     total = len(starts)
     out: list[tuple[TileId, bytes | None]] = []
     for k in range(total):
