@@ -126,6 +126,10 @@ class DipoleFlowParams(DipoleParams):
             1.86 m (tuned on the suite and the circles for makespan, issue 11; the gap repulsion,
             the right-hand rotation and the safety filter, not an early swerve, keep the robots
             apart; ``docs/method.md``).
+        beta: weight of the summed peer field in eq. (3) [-]: 0.7 (1.0 before issue 11's
+            fourth pass): with the anticipation clearing conflicts, a weaker swerve from every
+            peer in reach makes random crossings shorter; the circles keep their rotation
+            (0.4-0.55 lost it on circle8).
         bounded_near_field: floor the pair distance of eq. (2) at the sum of the two radii, so
             the force cannot exceed its value at touching.
         track_progress: the nearest segment of eq. (1) is searched only among the current
@@ -150,7 +154,8 @@ class DipoleFlowParams(DipoleParams):
             darting along a direction that flips every tick.
         goal_braking: the speed within reach of the goal is ``sqrt(2 goal_accel d)`` (stops in
             time with a constant deceleration) instead of ``v_max d / slow_radius``.
-        goal_accel: that deceleration [m/s^2].
+        goal_accel: that deceleration [m/s^2] (2.5, the filter's ``brake_accel``; 1.5 before
+            issue 11's fourth pass: a robot came to its goal slower than it had to).
         fade_near_goal: within ``slow_radius`` of the goal the peer terms are scaled by
             ``d / slow_radius``: the goal wins over the repulsion of robots parked next to it
             (the safety filter still keeps the gap).
@@ -212,7 +217,9 @@ class DipoleFlowParams(DipoleParams):
             instead of late and large; the time-to-collision idea of Karamouzas et al. 2014 and
             the reciprocity of ORCA, as a field term).
         anticipation_horizon: [s].
-        anticipation_clearance: [m of surface gap].
+        anticipation_clearance: [m of surface gap] (0.35; 0.2 before issue 11's fourth pass:
+            a conflict cleared to 0.2 m was still close enough for the safety filter to brake
+            the pair as they passed; 0.35 m clears it early enough that it does not).
         anticipation_share: the share [-] of a moving peer's conflict the agent takes (0.5:
             the peer takes the other half); a peer at rest is the agent's alone (1).
         anticipation_tau: floor [s] on the time left in that correction (bounds it at
@@ -220,6 +227,7 @@ class DipoleFlowParams(DipoleParams):
     """
 
     rho: float = 0.2
+    beta: float = 0.7
     bounded_near_field: bool = True
     track_progress: bool = True
     clamp_to_segment: bool = True
@@ -232,7 +240,7 @@ class DipoleFlowParams(DipoleParams):
     pass_gain: float = 1.0
     speed_from_field: bool = True
     goal_braking: bool = True
-    goal_accel: float = 1.5
+    goal_accel: float = 2.5
     fade_near_goal: bool = True
     safety_filter: bool = True
     brake_accel: float = 2.5
@@ -256,7 +264,7 @@ class DipoleFlowParams(DipoleParams):
     steer_only_clearance: float = 1.0
     anticipate: bool = True
     anticipation_horizon: float = 4.0
-    anticipation_clearance: float = 0.2
+    anticipation_clearance: float = 0.35
     anticipation_share: float = 0.5
     anticipation_tau: float = 0.5
 
