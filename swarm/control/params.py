@@ -224,6 +224,10 @@ class DipoleFlowParams(DipoleParams):
             the peer takes the other half); a peer at rest is the agent's alone (1).
         anticipation_tau: floor [s] on the time left in that correction (bounds it at
             ``R / tau`` near contact).
+        anticipation_clearance_walls: the clearance [m] within ``steer_only_clearance`` of a wall
+            (0.2): the wider one asks for room a corridor does not have, and a swerve into
+            the wall is left for the filter to stop (a robot passing a robot parked in a
+            corridor, ``tests/test_dependable.py``).
     """
 
     rho: float = 0.2
@@ -267,6 +271,7 @@ class DipoleFlowParams(DipoleParams):
     anticipation_clearance: float = 0.35
     anticipation_share: float = 0.5
     anticipation_tau: float = 0.5
+    anticipation_clearance_walls: float = 0.2
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -293,6 +298,7 @@ class DipoleFlowParams(DipoleParams):
             "obstacle_margin",
             "conflict_near",
             "anticipation_clearance",
+            "anticipation_clearance_walls",
             "anticipation_share",
             "steer_only_clearance",
         )

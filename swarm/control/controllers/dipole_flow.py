@@ -241,7 +241,8 @@ class DipoleFlowController(PaperDipoleFlowController):
         flow = self.flow_vector(me)
         heading = _unit(flow)
         f_dip = self._dipole_sum_arrays(me, pos, vel, radii, heading) if len(pos) else np.zeros(2)
-        if p.steer_only and self._in_the_open(me):
+        in_the_open = self._in_the_open(me)
+        if p.steer_only and in_the_open:
             f_dip = f_dip - min(float(f_dip[0] * heading[0] + f_dip[1] * heading[1]), 0.0) * heading
         unit_flow = heading
         if self._recovering(me, t):
@@ -257,7 +258,9 @@ class DipoleFlowController(PaperDipoleFlowController):
         if p.anticipate and len(pos):
             v = v + anticipation(
                 me.position, v, me.radius, pos, vel, radii, heading,
-                p.anticipation_horizon, p.anticipation_clearance, p.anticipation_share,
+                p.anticipation_horizon,
+                p.anticipation_clearance if in_the_open else p.anticipation_clearance_walls,
+                p.anticipation_share,
                 p.anticipation_tau,
             )  # fmt: skip
             sp = float(np.hypot(v[0], v[1]))
