@@ -15,6 +15,8 @@ for one agent per command with the compiled twins of :mod:`swarm.control.fields_
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -278,6 +280,27 @@ class ObstacleField:
         (before the ``min_distance`` floor); negative inside obstacles."""
         d, _ = self._lookup(as_points(p))
         return d
+
+    def distance_at(self, x: float, y: float) -> float:
+        """:meth:`distance` of the one point ``(x, y)`` [m], as a float: the same bilinear
+        lookup in the same order of operations, without the numpy calls (a controller asks it
+        every tick; ~1 us instead of ~40)."""
+        g = self.grid
+        h, w = g.height, g.width
+        ux = min(max((x - g.origin[0]) / g.resolution - 0.5, 0.0), w - 1.0)
+        uy = min(max((y - g.origin[1]) / g.resolution - 0.5, 0.0), h - 1.0)
+        ix0 = min(max(math.floor(ux), 0), max(w - 2, 0))
+        iy0 = min(max(math.floor(uy), 0), max(h - 2, 0))
+        ix1 = min(ix0 + 1, w - 1)
+        iy1 = min(iy0 + 1, h - 1)
+        fx = ux - ix0
+        fy = uy - iy0
+        d = self._dist
+        v00 = float(d[iy0, ix0])
+        v01 = float(d[iy0, ix1])
+        v10 = float(d[iy1, ix0])
+        v11 = float(d[iy1, ix1])
+        return (1 - fy) * ((1 - fx) * v00 + fx * v01) + fy * ((1 - fx) * v10 + fx * v11)
 
     def distance_and_normal(self, p: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Approximate surface distance ``d`` (N,) [m] and the unit direction (N, 2) *away*

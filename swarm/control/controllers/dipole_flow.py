@@ -196,7 +196,8 @@ class DipoleFlowController(PaperDipoleFlowController):
         c = self.params.steer_only_clearance
         if c <= 0.0:
             return True
-        return float(self.obstacles.distance(me.position.reshape(1, 2))[0]) - me.radius >= c
+        x, y = float(me.position[0]), float(me.position[1])
+        return self.obstacles.distance_at(x, y) - me.radius >= c
 
     # -- 5. speed
     def speed(self, me: AgentState) -> float:
