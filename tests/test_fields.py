@@ -353,15 +353,21 @@ def test_combine_unit_and_safe() -> None:
     np.testing.assert_allclose(combine([0.0, 0.0], [0.0, -4.0], 1.0, 1.0), [0.0, -1.0])
 
 
-def test_distance_at_one_point_is_the_vectorised_lookup() -> None:
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+@pytest.mark.parametrize("shape", [(37, 53), (1, 1), (1, 7), (7, 1), (2, 2)])
+def test_distance_at_one_point_is_the_vectorised_lookup(shape: tuple[int, int]) -> None:
     # the controller's per-tick scalar lookup: the same value as the vectorised one, inside,
-    # on the edge, off the map and in the obstacles, on a grid with an origin off zero
+    # on the edge, off the map, in the obstacles and for NaN, on a grid with an origin off zero
+    h, w = shape
     rng = np.random.default_rng(3)
-    occ = rng.random((37, 53)) < 0.15
+    occ = rng.random(shape) < 0.15
+    occ[0, 0] = False  # at least one free cell
     grid = OccupancyGrid(occ, resolution=0.25, origin=(-3.0, 1.5))
     of = ObstacleField(grid, influence=1.0, gain=0.02)
     pts = np.c_[rng.uniform(-5.0, 12.0, 400), rng.uniform(-1.0, 13.0, 400)]
-    pts = np.vstack([pts, [[-3.0, 1.5], [-3.0 + 53 * 0.25, 1.5 + 37 * 0.25]]])
+    edges = [[-3.0, 1.5], [-3.0 + w * 0.25, 1.5 + h * 0.25], [np.nan, 2.0], [0.0, np.nan]]
+    pts = np.vstack([pts, edges])
     want = of.distance(pts)
     got = np.array([of.distance_at(float(x), float(y)) for x, y in pts])
-    assert np.array_equal(got, want)
+    np.testing.assert_array_equal(got, want)
+    assert np.isnan(got[-2:]).all()

@@ -189,9 +189,13 @@ def plot(summary: Sequence[dict[str, Any]], path: Path) -> None:
             ax.plot(n, mean, "-o", color=colour, label=f"{c} mean")
             ax.plot(n, top, "--", color=colour, alpha=0.6, label=f"{c} max")
         ax.set(xlabel="agents", ylabel="extra time to goal over straight line [%]",
-               title=f"{field} field", xscale="log")  # fmt: skip
-        ax.set_xticks(sorted({r["agents"] for r in summary}))
-        ax.set_xticklabels([str(v) for v in sorted({r["agents"] for r in summary})])
+               title=f"{field} field")  # fmt: skip
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")  # the means (a few %) and the tails (100s of %)
+        ax.set_ylim(bottom=1.0)
+        ns = sorted({r["agents"] for r in summary})
+        ax.set_xticks(ns, [str(v) for v in ns])
+        ax.set_xticks([], minor=True)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()

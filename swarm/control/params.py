@@ -122,10 +122,10 @@ class DipoleFlowParams(DipoleParams):
 
     Attributes:
         rho: dipole strength [m^2] (eq. 2), 0.2 instead of the literal controller's 2.0: the
-            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.05 m instead of
-            1.86 m (tuned on the suite and the circles for makespan, issue 11; the gap repulsion,
-            the right-hand rotation and the safety filter, not an early swerve, keep the robots
-            apart; ``docs/method.md``).
+            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho beta / alpha)^(1/4)`` =
+            0.96 m (with ``beta`` 0.7) instead of 1.86 m (tuned on the suite and the circles for
+            makespan, issue 11; the gap repulsion, the right-hand rotation and the safety
+            filter, not an early swerve, keep the robots apart; ``docs/method.md``).
         beta: weight of the summed peer field in eq. (3) [-]: 0.7 (1.0 before issue 11's
             fourth pass): with the anticipation clearing conflicts, a weaker swerve from every
             peer in reach makes random crossings shorter; the circles keep their rotation
@@ -208,7 +208,9 @@ class DipoleFlowParams(DipoleParams):
             corridor a swerve has no room and slowing for the stream from the other side is how
             the two take turns: there the field slows as before (doorway: with ``steer_only``
             everywhere 1 of 10 seeds left 4 agents short and the makespan doubled; 1.0 m, the
-            default obstacle influence, gave 20.7 s and no deadlock on 4 seeds).
+            default obstacle influence, gave 20.7 s and no deadlock on 4 seeds). It also picks
+            the anticipation's clearance (``anticipation_clearance`` where the agent is this
+            far, else ``anticipation_clearance_walls``), with or without ``steer_only``.
         anticipate: add :func:`~swarm.control.controllers.dipole_flow.anticipation` to the
             velocity before the filter: for every peer whose predicted closest approach (both
             at their current intended velocities) leaves less than ``anticipation_clearance``
@@ -361,12 +363,14 @@ class OrcaAccelParams(OrcaParams):
             allowed (NH-ORCA): every disc grows by it, and the command stays within
             ``sqrt(2 max_accel epsilon)`` of the current velocity.
         max_accel: the actuator's acceleration bound [m/s^2] (the world's).
-        radius_margin: added to every radius on top of ``tracking_error`` [m] (0 here).
+        radius_margin: added to every radius on top of ``tracking_error`` [m]: 0.01 (0 before
+            the 100-case random benchmark, where the world's discrete steps let it graze by
+            0.8-1.2 mm in 3 of the 200 cases of 32 agents; ``docs/results.md``).
     """
 
     tracking_error: float = 0.05
     max_accel: float = 3.0
-    radius_margin: float = 0.0
+    radius_margin: float = 0.01
 
     def __post_init__(self) -> None:
         super().__post_init__()

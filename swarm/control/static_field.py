@@ -283,8 +283,12 @@ class ObstacleField:
 
     def distance_at(self, x: float, y: float) -> float:
         """:meth:`distance` of the one point ``(x, y)`` [m], as a float: the same bilinear
-        lookup in the same order of operations, without the numpy calls (a controller asks it
-        every tick; ~1 us instead of ~40)."""
+        lookup in the same order of operations (the same value bit for bit, NaN for a NaN
+        point), without numpy's per-call overhead: a controller asks it every tick, and the
+        compiled ``fields_numba.bilinear`` is not in the agent's ahead-of-time build (measured
+        here about 2.6 us against 32 us for :meth:`distance`)."""
+        if x != x or y != y:
+            return math.nan
         g = self.grid
         h, w = g.height, g.width
         ux = min(max((x - g.origin[0]) / g.resolution - 0.5, 0.0), w - 1.0)
