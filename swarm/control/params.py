@@ -122,10 +122,14 @@ class DipoleFlowParams(DipoleParams):
 
     Attributes:
         rho: dipole strength [m^2] (eq. 2), 0.2 instead of the literal controller's 2.0: the
-            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho)^(1/4)`` = 1.05 m instead of
-            1.86 m (tuned on the suite and the circles for makespan, issue 11; the gap repulsion,
-            the right-hand rotation and the safety filter, not an early swerve, keep the robots
-            apart; ``docs/method.md``).
+            head-on repulsion at 1 m/s equals ``alpha`` at ``(6 rho beta / alpha)^(1/4)`` =
+            0.96 m (with ``beta`` 0.7) instead of 1.86 m (tuned on the suite and the circles for
+            makespan, issue 11; the gap repulsion, the right-hand rotation and the safety
+            filter, not an early swerve, keep the robots apart; ``docs/method.md``).
+        beta: weight of the summed peer field in eq. (3) [-]: 0.7 (1.0 before issue 11's
+            fourth pass): with the anticipation clearing conflicts, a weaker swerve from every
+            peer in reach makes random crossings shorter; the circles keep their rotation
+            (0.4-0.55 lost it on circle8).
         bounded_near_field: floor the pair distance of eq. (2) at the sum of the two radii, so
             the force cannot exceed its value at touching.
         track_progress: the nearest segment of eq. (1) is searched only among the current
@@ -150,7 +154,8 @@ class DipoleFlowParams(DipoleParams):
             darting along a direction that flips every tick.
         goal_braking: the speed within reach of the goal is ``sqrt(2 goal_accel d)`` (stops in
             time with a constant deceleration) instead of ``v_max d / slow_radius``.
-        goal_accel: that deceleration [m/s^2].
+        goal_accel: that deceleration [m/s^2] (2.5, the filter's ``brake_accel``; 1.5 before
+            issue 11's fourth pass: a robot came to its goal slower than it had to).
         fade_near_goal: within ``slow_radius`` of the goal the peer terms are scaled by
             ``d / slow_radius``: the goal wins over the repulsion of robots parked next to it
             (the safety filter still keeps the gap).
@@ -203,7 +208,9 @@ class DipoleFlowParams(DipoleParams):
             corridor a swerve has no room and slowing for the stream from the other side is how
             the two take turns: there the field slows as before (doorway: with ``steer_only``
             everywhere 1 of 10 seeds left 4 agents short and the makespan doubled; 1.0 m, the
-            default obstacle influence, gave 20.7 s and no deadlock on 4 seeds).
+            default obstacle influence, gave 20.7 s and no deadlock on 4 seeds). It also picks
+            the anticipation's clearance (``anticipation_clearance`` where the agent is this
+            far, else ``anticipation_clearance_walls``), with or without ``steer_only``.
         anticipate: add :func:`~swarm.control.controllers.dipole_flow.anticipation` to the
             velocity before the filter: for every peer whose predicted closest approach (both
             at their current intended velocities) leaves less than ``anticipation_clearance``
@@ -212,14 +219,21 @@ class DipoleFlowParams(DipoleParams):
             instead of late and large; the time-to-collision idea of Karamouzas et al. 2014 and
             the reciprocity of ORCA, as a field term).
         anticipation_horizon: [s].
-        anticipation_clearance: [m of surface gap].
+        anticipation_clearance: [m of surface gap] (0.35; 0.2 before issue 11's fourth pass:
+            a conflict cleared to 0.2 m was still close enough for the safety filter to brake
+            the pair as they passed; 0.35 m clears it early enough that it does not).
         anticipation_share: the share [-] of a moving peer's conflict the agent takes (0.5:
             the peer takes the other half); a peer at rest is the agent's alone (1).
         anticipation_tau: floor [s] on the time left in that correction (bounds it at
             ``R / tau`` near contact).
+        anticipation_clearance_walls: the clearance [m] within ``steer_only_clearance`` of a wall
+            (0.2): the wider one asks for room a corridor does not have, and a swerve into
+            the wall is left for the filter to stop (a robot passing a robot parked in a
+            corridor, ``tests/test_dependable.py``).
     """
 
     rho: float = 0.2
+    beta: float = 0.7
     bounded_near_field: bool = True
     track_progress: bool = True
     clamp_to_segment: bool = True
@@ -232,7 +246,7 @@ class DipoleFlowParams(DipoleParams):
     pass_gain: float = 1.0
     speed_from_field: bool = True
     goal_braking: bool = True
-    goal_accel: float = 1.5
+    goal_accel: float = 2.5
     fade_near_goal: bool = True
     safety_filter: bool = True
     brake_accel: float = 2.5
@@ -256,9 +270,10 @@ class DipoleFlowParams(DipoleParams):
     steer_only_clearance: float = 1.0
     anticipate: bool = True
     anticipation_horizon: float = 4.0
-    anticipation_clearance: float = 0.2
+    anticipation_clearance: float = 0.35
     anticipation_share: float = 0.5
     anticipation_tau: float = 0.5
+    anticipation_clearance_walls: float = 0.2
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -285,6 +300,7 @@ class DipoleFlowParams(DipoleParams):
             "obstacle_margin",
             "conflict_near",
             "anticipation_clearance",
+            "anticipation_clearance_walls",
             "anticipation_share",
             "steer_only_clearance",
         )
@@ -347,12 +363,14 @@ class OrcaAccelParams(OrcaParams):
             allowed (NH-ORCA): every disc grows by it, and the command stays within
             ``sqrt(2 max_accel epsilon)`` of the current velocity.
         max_accel: the actuator's acceleration bound [m/s^2] (the world's).
-        radius_margin: added to every radius on top of ``tracking_error`` [m] (0 here).
+        radius_margin: added to every radius on top of ``tracking_error`` [m]: 0.01 (0 before
+            the 100-case random benchmark, where the world's discrete steps let it graze by
+            0.8-1.2 mm in 3 of the 200 cases of 32 agents; ``docs/results.md``).
     """
 
     tracking_error: float = 0.05
     max_accel: float = 3.0
-    radius_margin: float = 0.0
+    radius_margin: float = 0.01
 
     def __post_init__(self) -> None:
         super().__post_init__()
