@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.control.controllers.dipole_flow import anticipation
+from swarm.control.dipole_field import anticipation
 from swarm.control.registry import make_controller
 from swarm.control.state import AgentState, Neighbours
 from swarm.core.grid import OccupancyGrid

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.control.controllers.dipole_flow import conflict_weights
+from swarm.control.dipole_field import conflict_weights
 from swarm.control.registry import make_controller
 from swarm.control.state import AgentState, Neighbours
 from swarm.core.grid import OccupancyGrid

@@ -19,7 +19,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from swarm.control.dipole_field import extended_pair_forces
+from swarm.control.dipole_field import anticipation, conflict_weights, extended_pair_forces
 from swarm.control.params import DipoleFlowParams
 from swarm.control.safety import filter_velocity, half_plane_qp, obstacle_constraints
 from swarm.control.state import AgentState, Neighbours
@@ -30,6 +30,7 @@ from swarm.core.grid import OccupancyGrid
 _KERNELS = {
     "swarm.control.fields_numba": (
         "flow_at", "obstacle_repulsion_at", "pair_force_sum", "segment_free",
+        "conflict_weights_at", "anticipation_at",
     ),
     "swarm.control.safety_numba": (
         "filter_velocity_kernel", "half_plane_qp_kernel", "obstacle_constraints_kernel",
@@ -111,6 +112,38 @@ def test_compiled_flow_and_obstacle_field_equal_numpy(k: SimpleNamespace, seed: 
                 obs.stack, ox, oy, grid.resolution, q[0], q[1], 0.02, 1.0, 0.1
             )
             np.testing.assert_allclose(fr, obs(q)[0], atol=1e-12)
+
+
+def _conflict_scene(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """An agent among ``n`` peers, some at rest, some dead ahead (the degenerate branches)."""
+    me, v = rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 2)
+    pos = me + rng.uniform(-4, 4, (n, 2))
+    vel = rng.uniform(-1, 1, (n, 2))
+    vel[: n // 3] *= 0.01  # at rest
+    if n > 3:
+        vel[3] = v  # no relative motion
+        pos[4] = me + 2.0 * v  # dead ahead, closing: a miss of ~0
+        vel[4] = -v
+    return me, v, pos, vel, rng.uniform(0.2, 0.4, n)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_conflicts_equal_the_numpy_reference(k: SimpleNamespace, seed: int) -> None:
+    """``conflict_weights_at`` and ``anticipation_at`` against ``conflict_weights`` and
+    ``anticipation``, with and without peers, near-misses, dead-on meetings and peers at rest."""
+    rng = np.random.default_rng(seed)
+    for n in (0, 1, 5, 12):
+        me, v, pos, vel, radii = _conflict_scene(rng, n)
+        heading = v / max(np.hypot(*v), 1e-9)
+        for clearance in (0.0, 0.2, 0.35):
+            w = k.conflict_weights_at(*me, *v, 0.3, pos, vel, radii, 3.0, clearance, 0.1)
+            ref = conflict_weights(me, v, 0.3, pos, vel, radii, 3.0, clearance, 0.1)
+            np.testing.assert_allclose(w, ref, atol=1e-12)
+            got = k.anticipation_at(
+                *me, *v, 0.3, pos, vel, radii, *heading, 4.0, clearance, 0.5, 0.5
+            )
+            want = anticipation(me, v, 0.3, pos, vel, radii, heading, 4.0, clearance, 0.5, 0.5)
+            np.testing.assert_allclose(got, want, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(8))

@@ -32,7 +32,7 @@ def test_registered_and_made_on_demand() -> None:
     assert "orca-accel" in available_controllers()
     ctrl = make_controller("orca-accel", path=_Path([[1, 1], [3, 1]]), grid=OPEN)
     assert isinstance(ctrl, OrcaAccelController) and ctrl.name == "orca-accel"
-    assert ctrl.margin == pytest.approx(0.06)  # the tracking error and the margin grow every disc
+    assert ctrl.margin == pytest.approx(0.07)  # the tracking error and the margin grow every disc
 
 
 def test_half_planes_read_back_give_rvo2s_own_velocity() -> None:

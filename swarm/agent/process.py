@@ -536,7 +536,7 @@ class AgentProcess:
             v = np.zeros(2)  # too old to act on: stop and wait for fresh data
         else:
             v = np.asarray(self._controller.command(me, peers, t_now), dtype=np.float64)
-            if v.shape != (2,) or not np.all(np.isfinite(v)):
+            if v.shape != (2,) or not (math.isfinite(v[0]) and math.isfinite(v[1])):
                 v = np.zeros(2)
         # The world may hold this command for the period the safety filter assumed (the control
         # period, or the last interval between two commands when longer, as the filter's own

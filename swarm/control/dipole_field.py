@@ -5,6 +5,8 @@
 * :func:`without_attraction`, :func:`gap_repulsion`, :func:`pass_right`, :func:`passing_side`
   -- the extensions of ``dipole-flow`` (``docs/method.md``), composed per peer by
   :func:`extended_pair_forces`.
+* :func:`conflict_weights`, :func:`anticipation` -- the predicted conflicts of ``dipole-flow``
+  (``conflict_gate``, ``anticipate``).
 * :func:`combine` -- eq. (3), the unit direction an agent moves along.
 
 Positions are [m, world frame], moments [m] (``m = moment_scale * v`` with ``moment_scale`` [s]
@@ -14,7 +16,9 @@ direction it is added to in eq. (3). No Python loops over pairs.
 This is the readable definition and the oracle of the tests; ``dipole-flow`` evaluates
 :func:`extended_pair_forces` summed over its peers with the compiled
 :func:`swarm.control.fields_numba.pair_force_sum` (``tests/test_kernels.py`` checks that they
-agree on random inputs).
+agree on random inputs), and :func:`conflict_weights` and :func:`anticipation` with
+:func:`~swarm.control.fields_numba.conflict_weights_at` and
+:func:`~swarm.control.fields_numba.anticipation_at`.
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ from numpy.typing import ArrayLike, NDArray
 from swarm.control.static_field import EPS, ObstacleField, as_points
 
 __all__ = [
+    "anticipation",
     "combine",
+    "conflict_weights",
     "dipole_force",
     "dipole_forces",
     "dipole_pair_forces",
@@ -348,3 +354,75 @@ def extended_pair_forces(
         )
         f = f + pass_right(f, pk, pj, heading, pass_gain, side)
     return f
+
+
+def conflict_weights(
+    position: FloatArray,
+    v_des: FloatArray,
+    radius: float,
+    pos: FloatArray,
+    vel: FloatArray,
+    radii: FloatArray,
+    horizon: float,
+    clearance: float,
+    near: float,
+) -> FloatArray:
+    """Per peer (K,) in [0, 1]: how much a collision is predicted if the agent drove ``v_des``
+    [m/s] straight on and the peers kept their velocities ``vel`` [m/s] (``conflict_gate``).
+
+    The closest approach within ``horizon`` [s]: ``t* = clamp(-d.u / |u|^2, 0, horizon)`` for
+    the relative position ``d`` and velocity ``u``, miss distance ``|d + u t*|``. Weight 1 when
+    the miss leaves a surface gap below ``clearance`` [m], fading linearly to 0 at twice that;
+    always 1 when the surface gap now is below ``near`` [m].
+    """
+    d = np.asarray(position, dtype=np.float64)[None, :] - pos
+    u = np.asarray(v_des, dtype=np.float64)[None, :] - vel
+    uu = np.einsum("ij,ij->i", u, u)
+    t = np.where(uu > 1e-12, -np.einsum("ij,ij->i", d, u) / np.maximum(uu, 1e-12), 0.0)
+    t = np.clip(t, 0.0, horizon)
+    miss = np.hypot(d[:, 0] + u[:, 0] * t, d[:, 1] + u[:, 1] * t) - radius - radii
+    w = np.clip((2.0 * clearance - miss) / max(clearance, 1e-9), 0.0, 1.0)
+    gap_now = np.hypot(d[:, 0], d[:, 1]) - radius - radii
+    out: FloatArray = np.where(gap_now < near, 1.0, w)
+    return out
+
+
+def anticipation(
+    position: FloatArray,
+    v_des: FloatArray,
+    radius: float,
+    pos: FloatArray,
+    vel: FloatArray,
+    radii: FloatArray,
+    heading: FloatArray,
+    horizon: float,
+    clearance: float,
+    share: float,
+    tau: float,
+) -> FloatArray:
+    """The velocity correction (2,) [m/s] that would take this agent's share of every predicted
+    conflict out of it (``anticipate``).
+
+    For peer j: relative position ``d = p - p_j``, velocity ``u = v_des - v_j``; closest approach
+    at ``t* = -d.u / |u|^2`` (conflicts only for ``0 < t* <= horizon``), miss vector
+    ``e = d + u t*``. With ``R = r + r_j + clearance``, a miss ``|e| < R`` is a conflict: moving
+    by ``dv`` along ``e / |e|`` adds ``|dv| t*`` to the miss, so the correction is
+    ``share (R - |e|) / max(t*, tau)`` along it (``share`` for a moving peer, which is expected to
+    do the rest, 1 for one at rest). A dead-on conflict (``|e|`` ~ 0) turns to the right of
+    ``heading``, the pass-on-the-right rule."""
+    d = np.asarray(position, dtype=np.float64)[None, :] - pos
+    u = np.asarray(v_des, dtype=np.float64)[None, :] - vel
+    uu = np.einsum("ij,ij->i", u, u)
+    t = np.where(uu > 1e-9, -np.einsum("ij,ij->i", d, u) / np.maximum(uu, 1e-9), 0.0)
+    e = d + u * t[:, None]
+    miss = np.hypot(e[:, 0], e[:, 1])
+    big_r = radius + radii + clearance
+    act = (t > 0.0) & (t <= horizon) & (miss < big_r)
+    if not act.any():
+        return np.zeros(2)
+    right = np.array([heading[1], -heading[0]])
+    n = np.where(miss[:, None] > 1e-3, e / np.maximum(miss, 1e-3)[:, None], right[None, :])
+    still = np.hypot(vel[:, 0], vel[:, 1]) < 0.05
+    k = np.where(still, 1.0, share) * (big_r - miss) / np.maximum(t, tau)
+    out: FloatArray = np.sum(np.where(act[:, None], k[:, None] * n, 0.0), axis=0)
+    return out

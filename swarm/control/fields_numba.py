@@ -17,6 +17,8 @@ kernel                         numpy reference
 :func:`flow_at`                :meth:`FlowField.__call__` with ``progress, horizon``
 :func:`pair_force_sum`         :func:`extended_pair_forces` summed over the peers
 :func:`segment_free`           :func:`segment_is_free` (line of sight on a grid)
+:func:`conflict_weights_at`    :func:`~swarm.control.dipole_field.conflict_weights`
+:func:`anticipation_at`        :func:`~swarm.control.dipole_field.anticipation`
 =============================  ===================================================
 """
 
@@ -32,7 +34,9 @@ from swarm.control.static_field import FloatArray
 
 __all__ = [
     "AOT_EXPORTS",
+    "anticipation_at",
     "bilinear",
+    "conflict_weights_at",
     "flow_at",
     "obstacle_repulsion_at",
     "pair_force_sum",
@@ -281,11 +285,89 @@ def segment_free(
     return True
 
 
+@njit(cache=True, nogil=True)
+def conflict_weights_at(
+    px: float,
+    py: float,
+    vx: float,
+    vy: float,
+    radius: float,
+    pos: FloatArray,
+    vel: FloatArray,
+    radii: FloatArray,
+    horizon: float,
+    clearance: float,
+    near: float,
+) -> FloatArray:
+    """:func:`~swarm.control.dipole_field.conflict_weights` for the agent at ``(px, py)`` [m]
+    driving ``(vx, vy)`` [m/s]: per peer (K,) in [0, 1]."""
+    n = pos.shape[0]
+    out = np.empty(n)
+    for j in range(n):
+        dx, dy = px - pos[j, 0], py - pos[j, 1]
+        ux, uy = vx - vel[j, 0], vy - vel[j, 1]
+        uu = ux * ux + uy * uy
+        t = -(dx * ux + dy * uy) / max(uu, 1e-12) if uu > 1e-12 else 0.0
+        t = min(max(t, 0.0), horizon)
+        gap_now = np.hypot(dx, dy) - radius - radii[j]
+        if gap_now < near:
+            out[j] = 1.0
+            continue
+        miss = np.hypot(dx + ux * t, dy + uy * t) - radius - radii[j]
+        out[j] = min(max((2.0 * clearance - miss) / max(clearance, 1e-9), 0.0), 1.0)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def anticipation_at(
+    px: float,
+    py: float,
+    vx: float,
+    vy: float,
+    radius: float,
+    pos: FloatArray,
+    vel: FloatArray,
+    radii: FloatArray,
+    hx: float,
+    hy: float,
+    horizon: float,
+    clearance: float,
+    share: float,
+    tau: float,
+) -> tuple[float, float]:
+    """:func:`~swarm.control.dipole_field.anticipation` for the agent at ``(px, py)`` [m]
+    driving ``(vx, vy)`` [m/s] with heading ``(hx, hy)``: the correction [m/s]."""
+    cx, cy = 0.0, 0.0
+    for j in range(pos.shape[0]):
+        dx, dy = px - pos[j, 0], py - pos[j, 1]
+        ux, uy = vx - vel[j, 0], vy - vel[j, 1]
+        uu = ux * ux + uy * uy
+        t = -(dx * ux + dy * uy) / max(uu, 1e-9) if uu > 1e-9 else 0.0
+        ex, ey = dx + ux * t, dy + uy * t
+        miss = np.hypot(ex, ey)
+        big_r = radius + radii[j] + clearance
+        if not (t > 0.0 and t <= horizon and miss < big_r):
+            continue
+        if miss > 1e-3:
+            nx, ny = ex / max(miss, 1e-3), ey / max(miss, 1e-3)
+        else:
+            nx, ny = hy, -hx
+        k = (1.0 if np.hypot(vel[j, 0], vel[j, 1]) < 0.05 else share) * (big_r - miss)
+        k = k / max(t, tau)
+        cx += k * nx
+        cy += k * ny
+    return cx, cy
+
+
 AOT_EXPORTS = {
     "obstacle_repulsion_at": "UniTuple(f8, 2)(f8[:, :, ::1], f8, f8, f8, f8, f8, f8, f8, f8)",
     "flow_at": "Tuple((f8, f8, i8))(f8[:, ::1], f8[:, ::1], f8[::1], f8, f8, b1, f8, f8, i8, i8)",
     "pair_force_sum": "f8[::1](f8, f8, f8, f8, f8, f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], "
     "f8, b1, b1, b1, f8, f8, b1, f8, f8, f8, f8[:, :, ::1], f8, f8, f8, f8, f8)",
     "segment_free": "b1(b1[:, ::1], f8, f8, f8, f8, f8, f8, f8)",
+    "conflict_weights_at": "f8[::1](f8, f8, f8, f8, f8, f8[:, ::1], f8[:, ::1], f8[::1], "
+    "f8, f8, f8)",
+    "anticipation_at": "UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8[:, ::1], f8[:, ::1], f8[::1], "
+    "f8, f8, f8, f8, f8, f8)",
 }
 """Entry points of the ahead-of-time build (:mod:`swarm.core.native`): numba signatures."""

@@ -10,6 +10,8 @@ kernel                          twin module (numpy reference in its docstring)
 ``obstacle_repulsion_at``       :mod:`swarm.control.fields_numba`
 ``pair_force_sum``              :mod:`swarm.control.fields_numba`
 ``segment_free``                :mod:`swarm.control.fields_numba`
+``conflict_weights_at``         :mod:`swarm.control.fields_numba`
+``anticipation_at``             :mod:`swarm.control.fields_numba`
 ``obstacle_constraints_kernel`` :mod:`swarm.control.safety_numba`
 ``filter_velocity_kernel``      :mod:`swarm.control.safety_numba`
 ``select_peers``                :mod:`swarm.control.neighbours_numba`
@@ -23,6 +25,8 @@ from typing import TYPE_CHECKING
 from swarm.core.native import twin
 
 __all__ = [
+    "anticipation_at",
+    "conflict_weights_at",
     "filter_velocity_kernel",
     "flow_at",
     "obstacle_constraints_kernel",
@@ -34,6 +38,8 @@ __all__ = [
 
 if TYPE_CHECKING:
     from swarm.control.fields_numba import (
+        anticipation_at,
+        conflict_weights_at,
         flow_at,
         obstacle_repulsion_at,
         pair_force_sum,
@@ -45,6 +51,8 @@ else:
     _F = "swarm.control.fields_numba"
     _S = "swarm.control.safety_numba"
     flow_at = twin(_F, "flow_at")
+    conflict_weights_at = twin(_F, "conflict_weights_at")
+    anticipation_at = twin(_F, "anticipation_at")
     obstacle_repulsion_at = twin(_F, "obstacle_repulsion_at")
     pair_force_sum = twin(_F, "pair_force_sum")
     segment_free = twin(_F, "segment_free")

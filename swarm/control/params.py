@@ -192,7 +192,7 @@ class DipoleFlowParams(DipoleParams):
             at ``speed * heading``, the peer at its velocity, closest approach within
             ``conflict_horizon``; weight 1 when the surface gap there is below
             ``conflict_clearance``, 0 beyond twice that, 1 whenever the gap now is below
-            ``conflict_near`` (:func:`~swarm.control.controllers.dipole_flow.conflict_weights`).
+            ``conflict_near`` (:func:`~swarm.control.dipole_field.conflict_weights`).
             Peers that would pass clear no longer push the agent off its line or slow it; the
             gap repulsion and the safety filter are not weighted (issue 11).
         conflict_horizon: [s].
@@ -211,7 +211,7 @@ class DipoleFlowParams(DipoleParams):
             default obstacle influence, gave 20.7 s and no deadlock on 4 seeds). It also picks
             the anticipation's clearance (``anticipation_clearance`` where the agent is this
             far, else ``anticipation_clearance_walls``), with or without ``steer_only``.
-        anticipate: add :func:`~swarm.control.controllers.dipole_flow.anticipation` to the
+        anticipate: add :func:`~swarm.control.dipole_field.anticipation` to the
             velocity before the filter: for every peer whose predicted closest approach (both
             at their current intended velocities) leaves less than ``anticipation_clearance``
             of surface gap within ``anticipation_horizon``, the agent's share of the velocity
@@ -363,14 +363,15 @@ class OrcaAccelParams(OrcaParams):
             allowed (NH-ORCA): every disc grows by it, and the command stays within
             ``sqrt(2 max_accel epsilon)`` of the current velocity.
         max_accel: the actuator's acceleration bound [m/s^2] (the world's).
-        radius_margin: added to every radius on top of ``tracking_error`` [m]: 0.01 (0 before
-            the 100-case random benchmark, where the world's discrete steps let it graze by
-            0.8-1.2 mm in 3 of the 200 cases of 32 agents; ``docs/results.md``).
+        radius_margin: added to every radius on top of ``tracking_error`` [m]: 0.02. An
+            empirical margin, not a derived one: on the 100-case random benchmark it grazed
+            by 0.8-1.2 mm in 3 of the 200 cases of 32 agents at 0 and by 1.1 mm in one at 0.01
+            (dense, infeasible ORCA programs, where ORCA promises nothing); ``docs/results.md``.
     """
 
     tracking_error: float = 0.05
     max_accel: float = 3.0
-    radius_margin: float = 0.01
+    radius_margin: float = 0.02
 
     def __post_init__(self) -> None:
         super().__post_init__()

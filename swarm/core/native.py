@@ -127,9 +127,10 @@ def backend() -> str:
 def load() -> ModuleType | None:
     """The current native build as a module, or ``None`` (absent, stale, or ``SWARM_KERNELS=jit``).
 
-    Raises ``ImportError`` when ``SWARM_KERNELS=native`` and there is no current build."""
+    Raises ``ImportError`` when ``SWARM_KERNELS=native`` and there is no current build. A
+    missing build is looked for again on the next call (one built since is then used)."""
     mode = os.environ.get(_ENV, "auto")
-    if mode in _loaded:
+    if _loaded.get(mode) is not None or (mode == "jit" and mode in _loaded):
         return _loaded[mode]
     module: ModuleType | None = None
     if mode != "jit":

@@ -10,6 +10,8 @@ from numpy.typing import NDArray
 
 from swarm.control.controllers.dipole_paper import PaperDipoleFlowController
 from swarm.control.kernels import (
+    anticipation_at,
+    conflict_weights_at,
     filter_velocity_kernel,
     obstacle_constraints_kernel,
     pair_force_sum,
@@ -39,7 +41,7 @@ class DipoleFlowController(PaperDipoleFlowController):
     4. deadlock recovery: a side-step to the right is added to the unit flow while active;
     5. ``F = alpha unit(F_flow) + beta F_dip``; velocity ``speed * F / max(|F|, 1)``, plus the
        agent's share of the change that clears every predicted conflict (``anticipate``,
-       :func:`anticipation`), within the speed limit;
+       :func:`~swarm.control.dipole_field.anticipation`), within the speed limit;
     6. the safety filter limits every closing speed to what can still be braked.
 
     A non-finite result becomes a zero command.
@@ -154,8 +156,10 @@ class DipoleFlowController(PaperDipoleFlowController):
         ox, oy = self._origin
         moments = c * vel
         if p.conflict_gate and len(pos):
-            w = conflict_weights(
-                me.position, self.speed(me) * heading, me.radius, pos, vel, radii,
+            sp = self.speed(me)
+            w = conflict_weights_at(
+                float(me.position[0]), float(me.position[1]),
+                sp * float(heading[0]), sp * float(heading[1]), me.radius, pos, vel, radii,
                 p.conflict_horizon, p.conflict_clearance, p.conflict_near,
             )  # fmt: skip
             moments = moments * w[:, None]
@@ -257,19 +261,22 @@ class DipoleFlowController(PaperDipoleFlowController):
         else:
             v = self.speed(me) * total / norm
         if p.anticipate and len(pos):
-            v = v + anticipation(
-                me.position, v, me.radius, pos, vel, radii, heading,
+            cx, cy = anticipation_at(
+                float(me.position[0]), float(me.position[1]), float(v[0]), float(v[1]),
+                me.radius, pos, vel, radii, float(heading[0]), float(heading[1]),
                 p.anticipation_horizon,
                 p.anticipation_clearance if in_the_open else p.anticipation_clearance_walls,
                 p.anticipation_share,
                 p.anticipation_tau,
             )  # fmt: skip
-            sp = float(np.hypot(v[0], v[1]))
-            if sp > me.max_speed:
-                v = v * (me.max_speed / sp)
+            if cx != 0.0 or cy != 0.0:
+                v = np.array([v[0] + cx, v[1] + cy])
+                sp = float(np.hypot(v[0], v[1]))
+                if sp > me.max_speed:
+                    v = v * (me.max_speed / sp)
         if p.safety_filter:
             v = self._filter_arrays(me, pos, radii, ages, v, period)
-        if not np.all(np.isfinite(v)):
+        if not (math.isfinite(v[0]) and math.isfinite(v[1])):
             return np.zeros(2)
         out: FloatArray = v
         return out
@@ -316,78 +323,6 @@ class DipoleFlowController(PaperDipoleFlowController):
             p.stopping_certificate,
         )
         return np.array([vx, vy])
-
-
-def conflict_weights(
-    position: FloatArray,
-    v_des: FloatArray,
-    radius: float,
-    pos: FloatArray,
-    vel: FloatArray,
-    radii: FloatArray,
-    horizon: float,
-    clearance: float,
-    near: float,
-) -> FloatArray:
-    """Per peer (K,) in [0, 1]: how much a collision is predicted if the agent drove ``v_des``
-    [m/s] straight on and the peers kept their velocities ``vel`` [m/s] (``conflict_gate``).
-
-    The closest approach within ``horizon`` [s]: ``t* = clamp(-d.u / |u|^2, 0, horizon)`` for
-    the relative position ``d`` and velocity ``u``, miss distance ``|d + u t*|``. Weight 1 when
-    the miss leaves a surface gap below ``clearance`` [m], fading linearly to 0 at twice that;
-    always 1 when the surface gap now is below ``near`` [m].
-    """
-    d = np.asarray(position, dtype=np.float64)[None, :] - pos
-    u = np.asarray(v_des, dtype=np.float64)[None, :] - vel
-    uu = np.einsum("ij,ij->i", u, u)
-    t = np.where(uu > 1e-12, -np.einsum("ij,ij->i", d, u) / np.maximum(uu, 1e-12), 0.0)
-    t = np.clip(t, 0.0, horizon)
-    miss = np.hypot(d[:, 0] + u[:, 0] * t, d[:, 1] + u[:, 1] * t) - radius - radii
-    w = np.clip((2.0 * clearance - miss) / max(clearance, 1e-9), 0.0, 1.0)
-    gap_now = np.hypot(d[:, 0], d[:, 1]) - radius - radii
-    out: FloatArray = np.where(gap_now < near, 1.0, w)
-    return out
-
-
-def anticipation(
-    position: FloatArray,
-    v_des: FloatArray,
-    radius: float,
-    pos: FloatArray,
-    vel: FloatArray,
-    radii: FloatArray,
-    heading: FloatArray,
-    horizon: float,
-    clearance: float,
-    share: float,
-    tau: float,
-) -> FloatArray:
-    """The velocity correction (2,) [m/s] that would take this agent's share of every predicted
-    conflict out of it (``anticipate``).
-
-    For peer j: relative position ``d = p - p_j``, velocity ``u = v_des - v_j``; closest approach
-    at ``t* = -d.u / |u|^2`` (conflicts only for ``0 < t* <= horizon``), miss vector
-    ``e = d + u t*``. With ``R = r + r_j + clearance``, a miss ``|e| < R`` is a conflict: moving
-    by ``dv`` along ``e / |e|`` adds ``|dv| t*`` to the miss, so the correction is
-    ``share (R - |e|) / max(t*, tau)`` along it (``share`` for a moving peer, which is expected to
-    do the rest, 1 for one at rest). A dead-on conflict (``|e|`` ~ 0) turns to the right of
-    ``heading``, the pass-on-the-right rule."""
-    d = np.asarray(position, dtype=np.float64)[None, :] - pos
-    u = np.asarray(v_des, dtype=np.float64)[None, :] - vel
-    uu = np.einsum("ij,ij->i", u, u)
-    t = np.where(uu > 1e-9, -np.einsum("ij,ij->i", d, u) / np.maximum(uu, 1e-9), 0.0)
-    e = d + u * t[:, None]
-    miss = np.hypot(e[:, 0], e[:, 1])
-    big_r = radius + radii + clearance
-    act = (t > 0.0) & (t <= horizon) & (miss < big_r)
-    if not act.any():
-        return np.zeros(2)
-    right = np.array([heading[1], -heading[0]])
-    n = np.where(miss[:, None] > 1e-3, e / np.maximum(miss, 1e-3)[:, None], right[None, :])
-    still = np.hypot(vel[:, 0], vel[:, 1]) < 0.05
-    k = np.where(still, 1.0, share) * (big_r - miss) / np.maximum(t, tau)
-    out: FloatArray = np.sum(np.where(act[:, None], k[:, None] * n, 0.0), axis=0)
-    return out
 
 
 def _unit(v: FloatArray) -> FloatArray:
