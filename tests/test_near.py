@@ -259,6 +259,39 @@ def test_the_heartbeat_reaches_an_agent_that_subscribed_after_the_tick() -> None
     assert own is not None and own.tick == 0 and view.peers(0.0, 1.0, 5.0, 5.0).ids == ["p0"]
 
 
+def test_a_starved_world_is_slow_not_a_silence() -> None:
+    """A world starved of CPU ticks seconds apart: its silence is not the agent's being lost.
+    The first stall looks like one (the full state is taken, and let go with the next tick);
+    from then on the silence is measured in the world's own intervals, so the agent keeps its
+    neighbourhood (among 1000 agents on two cores every slow tick made agents take the full
+    state, which the world then had to build and send: 2.2 x the bytes per tick). It drives
+    every tick that comes."""
+    from swarm.agent.near import LOST_SILENCE
+
+    bus = InProcBus()
+    world = _world(bus)
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
+    drops = m.DropCounter("t")
+    crowd = np.random.default_rng(5).uniform(20.0, 100.0, (400, 2))
+    view.follow(2.0, 2.0, -2)
+    now, driven = 0.0, []
+    for k in range(1, 30):
+        period = 0.05 if k < 5 else 0.8  # then the world falls behind: 0.8 s between ticks
+        world.publish(_tick(k, (2.0, 2.0), crowd))
+        view.receive(drops, now)
+        own = view.ready(now, lockstep=False)
+        assert own is not None and own.tick == k
+        driven.append(own.tick)
+        assert view._all is None  # let go with the tick (or never taken)
+        for dt in np.arange(0.05, period + 1e-9, 0.05):  # the agent polls in between
+            assert view.ready(now + dt, lockstep=False) is None
+            if k > 5:  # after the first stall
+                assert view._all is None, f"took the full state {dt:.2f} s after tick {k}"
+        now += period
+    assert period > LOST_SILENCE
+    assert driven and driven[-1] == 29
+
+
 def test_an_agent_nothing_is_sent_to_finds_itself_by_the_silence() -> None:
     """A starved agent that moved far away among a crowd, with nobody else near its old tile:
     the world sends nothing it follows, so no tick tells it that it is lost; after

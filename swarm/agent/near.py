@@ -14,8 +14,9 @@ from (:meth:`NearView.covered`), :data:`HANDOVER` less during a hand-over; an ag
 farther (a controller with a larger neighbour radius) follows the tiles instead
 (:class:`swarm.agent.tiles.TileView`, :meth:`NearView.reaches`). If its own body is not in
 what it receives for :data:`~swarm.agent.tiles.LOST_TICKS` ticks or :data:`LOST_SILENCE`
-seconds (it moved beyond the tiles next to its own while starved), it takes the full state
-until a neighbourhood it follows brings its body again.
+seconds (it moved beyond the tiles next to its own while starved; longer when the world's own
+ticks come slowly), it takes the full state until a neighbourhood it follows brings its body
+again.
 
 The interface is :class:`~swarm.agent.tiles.TileView`'s, so the agent drives either the same
 way; peers are handed out in the world's body order.
@@ -45,7 +46,17 @@ HANDOVER = 0.5
 
 LOST_SILENCE = 0.5
 """[s, wall] without a message with the agent's body before it looks everywhere (the world may
-send nothing it follows any more: no agent near those tiles)."""
+send nothing it follows any more: no agent near those tiles); at least :data:`SILENCE_GAPS`
+times the longest recent interval between two such messages (a starved world's ticks come
+seconds apart: that silence is the world's, not the agent's being lost)."""
+
+SILENCE_GAPS = 3.0
+"""Intervals between the agent's messages that make a silence (:data:`LOST_SILENCE`)."""
+
+SILENCE_MAX = 5.0
+"""[s, wall] the longest silence waited for, however slow the world was."""
+
+_GAP_DECAY = 0.9  # per message: the longest recent interval forgets an old stall slowly
 
 
 class NearView:
@@ -97,6 +108,7 @@ class NearView:
         self.heard = False  # any neighbourhood message came
         self.mine = 0  # states with our body received (any tick)
         self._seen: float | None = None  # wall time [s] a neighbourhood we follow last had us
+        self._gap = 0.0  # [s, wall] the longest recent interval between two such messages
 
     # ------------------------------------------------------------------ subscriptions
     def reaches(self, reach: float) -> bool:
@@ -215,8 +227,10 @@ class NearView:
     def _offer(self, msg: m.State, tile: TileId | None, now: float) -> None:
         mine = self.agent_id in msg.ids
         self.mine += int(mine)  # a state with our body (a repeat counts): the world has us
-        if mine and tile is not None:
-            self._seen = now  # a neighbourhood we follow has us (a repeat of a tick counts)
+        if mine and tile is not None:  # a neighbourhood we follow has us (a repeat counts)
+            if self._seen is not None:
+                self._gap = max(now - self._seen, _GAP_DECAY * self._gap)
+            self._seen = now
         if msg.tick <= self._done:
             return
         self._newest = max(self._newest, msg.tick)
@@ -253,7 +267,8 @@ class NearView:
         neighbourhood); ``None`` while none came."""
         del lockstep
         if not self._own:
-            silent = self._seen is not None and now - self._seen > LOST_SILENCE
+            silence = min(max(LOST_SILENCE, SILENCE_GAPS * self._gap), SILENCE_MAX)
+            silent = self._seen is not None and now - self._seen > silence
             if self._newest - self._done >= LOST_TICKS or silent:
                 self._look_everywhere(True)
             return None
