@@ -115,22 +115,38 @@ def test_compiled_flow_and_obstacle_field_equal_numpy(k: SimpleNamespace, seed: 
 
 
 def _conflict_scene(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
-    """An agent among ``n`` peers, some at rest, some dead ahead (the degenerate branches)."""
+    """An agent (radius 0.3 m) among ``n`` peers: some at rest, and from 10 peers on one of
+    each degenerate kind (the branches of the kernels)."""
     me, v = rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 2)
     pos = me + rng.uniform(-4, 4, (n, 2))
     vel = rng.uniform(-1, 1, (n, 2))
+    radii = rng.uniform(0.2, 0.4, n)
     vel[: n // 3] *= 0.01  # at rest
     if n > 3:
         vel[3] = v  # no relative motion
         pos[4] = me + 2.0 * v  # dead ahead, closing: a miss of ~0
         vel[4] = -v
-    return me, v, pos, vel, rng.uniform(0.2, 0.4, n)
+    if n > 9:
+        pos[5] = me + rng.uniform(-0.3, 0.3, 2)  # overlapping
+        away = np.array([0.6, 0.8])
+        pos[6] = me + (0.3 + radii[6] + 0.05) * away  # a gap of 0.05 m (below `near`) ...
+        vel[6] = v + 0.5 * away  # ... opening: the miss is the gap now
+        pos[7] = me + 0.4 * v + np.array([0.1, -0.1])  # a crossing due in t* < tau
+        vel[7] = -v
+        pos[8], vel[8] = me + np.array([0.5, 0.2]), v  # no relative motion, inside R
+        # |u| = 2e-5 m/s (|u|^2 between the two thresholds), closing 4e-5 m in t* = 2 s
+        pos[9], vel[9] = me + np.array([4e-5, 0.0]), v - np.array([2e-5, 0.0])
+    if n > 10:  # the same slow closing 0.3 m apart: its weight is on the ramp
+        side = np.array([0.0, 1.0])
+        pos[10], vel[10] = me + (0.6 + radii[10]) * side, v - 2e-5 * side
+    return me, v, pos, vel, radii
 
 
 @pytest.mark.parametrize("seed", range(8))
 def test_compiled_conflicts_equal_the_numpy_reference(k: SimpleNamespace, seed: int) -> None:
     """``conflict_weights_at`` and ``anticipation_at`` against ``conflict_weights`` and
-    ``anticipation``, with and without peers, near-misses, dead-on meetings and peers at rest."""
+    ``anticipation``: no peers, peers at rest, a dead-on meeting, an overlap, a crossing due
+    sooner than ``tau``, no relative motion, a relative speed between the two thresholds."""
     rng = np.random.default_rng(seed)
     for n in (0, 1, 5, 12):
         me, v, pos, vel, radii = _conflict_scene(rng, n)

@@ -292,6 +292,47 @@ def test_a_starved_world_is_slow_not_a_silence() -> None:
     assert driven and driven[-1] == 29
 
 
+def test_losses_one_after_another_are_each_noticed_in_the_silence() -> None:
+    """A loss skips ticks: it is not an interval of the world's pace, so the next loss is
+    noticed as fast as the first (an interval measured from the agent's last sighting grew by
+    each loss: 0.5, 1.5, 3.9 s). After a stall of the world the pace comes back with its ticks:
+    3 s of healthy ticks later, three losses 3 ticks apart are each noticed within
+    LOST_SILENCE."""
+    from swarm.agent.near import LOST_SILENCE
+
+    bus = InProcBus()
+    world = _world(bus)
+    view = NearView(bus.endpoint(), "w", "me", size=4.0, origin=ORIGIN, reach=6.0)
+    drops = m.DropCounter("t")
+    crowd = np.random.default_rng(5).uniform(20.0, 100.0, (400, 2))
+    at, now, k = (2.0, 2.0), 0.0, 0
+    view.follow(*at, -2)
+
+    def tick(period: float) -> m.State | None:
+        nonlocal now, k
+        k += 1
+        world.publish(_tick(k, at, crowd))
+        view.receive(drops, now)
+        own = view.ready(now, lockstep=False)
+        now += period
+        return own
+
+    for _ in range(3):
+        assert tick(0.05) is not None
+    assert tick(2.0) is not None  # the world stalls for 2 s once
+    for _ in range(60):  # 3 s of healthy ticks
+        assert tick(0.05) is not None
+    for lost_at in ((110.5, 2.0), (2.0, 110.5), (110.5, 110.5)):  # far from the crowd
+        for _ in range(3):  # 3 ticks on the tile it follows now
+            assert tick(0.05) is not None
+        at, since = lost_at, now  # it is far away now: nothing comes on its tiles
+        while (own := tick(0.05)) is None:
+            assert now - since < LOST_SILENCE + 0.2, f"not found {now - since:.2f} s after"
+        assert own.tile == ""  # found in the full state
+        view.follow(*at, k)
+        assert tick(0.05) is not None and view._all is None  # its new tile took over
+
+
 def test_an_agent_nothing_is_sent_to_finds_itself_by_the_silence() -> None:
     """A starved agent that moved far away among a crowd, with nobody else near its old tile:
     the world sends nothing it follows, so no tick tells it that it is lost; after

@@ -47,11 +47,12 @@ HANDOVER = 0.5
 LOST_SILENCE = 0.5
 """[s, wall] without a message with the agent's body before it looks everywhere (the world may
 send nothing it follows any more: no agent near those tiles); at least :data:`SILENCE_GAPS`
-times the longest recent interval between two such messages (a starved world's ticks come
-seconds apart: that silence is the world's, not the agent's being lost)."""
+times the longest recent interval between two consecutive ticks received (by the world's
+stamps: a starved world's ticks come seconds apart, and that silence is the world's, not the
+agent's being lost; a loss skips ticks and is not counted as one)."""
 
 SILENCE_GAPS = 3.0
-"""Intervals between the agent's messages that make a silence (:data:`LOST_SILENCE`)."""
+"""Intervals between two of the world's ticks that make a silence (:data:`LOST_SILENCE`)."""
 
 SILENCE_MAX = 5.0
 """[s, wall] the longest silence waited for, however slow the world was."""
@@ -108,7 +109,8 @@ class NearView:
         self.heard = False  # any neighbourhood message came
         self.mine = 0  # states with our body received (any tick)
         self._seen: float | None = None  # wall time [s] a neighbourhood we follow last had us
-        self._gap = 0.0  # [s, wall] the longest recent interval between two such messages
+        self._gap = 0.0  # [s, wall] the longest recent interval between two consecutive ticks
+        self._pace_tick, self._pace_stamp, self._pace_wall = -2, 0.0, 0.0  # the newest tick
 
     # ------------------------------------------------------------------ subscriptions
     def reaches(self, reach: float) -> bool:
@@ -227,10 +229,14 @@ class NearView:
     def _offer(self, msg: m.State, tile: TileId | None, now: float) -> None:
         mine = self.agent_id in msg.ids
         self.mine += int(mine)  # a state with our body (a repeat counts): the world has us
-        if mine and tile is not None:  # a neighbourhood we follow has us (a repeat counts)
-            if self._seen is not None:
-                self._gap = max(now - self._seen, _GAP_DECAY * self._gap)
-            self._seen = now
+        if mine and tile is not None:
+            self._seen = now  # a neighbourhood we follow has us (a repeat of a tick counts)
+        if msg.tick == self._pace_tick + 1:  # the world's pace: two consecutive ticks
+            stamps = msg.stamp > 0 and self._pace_stamp > 0
+            dt = msg.stamp - self._pace_stamp if stamps else now - self._pace_wall
+            self._gap = max(dt, _GAP_DECAY * self._gap)
+        if msg.tick > self._pace_tick:
+            self._pace_tick, self._pace_stamp, self._pace_wall = msg.tick, msg.stamp, now
         if msg.tick <= self._done:
             return
         self._newest = max(self._newest, msg.tick)
@@ -252,6 +258,13 @@ class NearView:
         self._own.clear()
         self._from.clear()
         self.foreign = False
+        self._reset_pace()
+
+    def _reset_pace(self) -> None:
+        """Forget the world's pace (the world went or restarted: an outage is not an interval
+        between its ticks)."""
+        self._gap = 0.0
+        self._pace_tick, self._pace_stamp, self._pace_wall = -2, 0.0, 0.0
 
     def forget(self) -> None:
         """Drop every tick received and every peer (the world restarted: ticks begin anew)."""
@@ -261,6 +274,7 @@ class NearView:
         self.held = None
         self._done = -1
         self._newest = -1
+        self._reset_pace()
 
     def ready(self, now: float, lockstep: bool) -> m.State | None:
         """The newest message with the agent's body not driven yet (it holds the whole
