@@ -264,8 +264,8 @@ def test_a_starved_world_is_slow_not_a_silence() -> None:
     The first stall looks like one (the full state is taken, and let go with the next tick);
     from then on the silence is measured in the world's own intervals, so the agent keeps its
     neighbourhood (among 1000 agents on two cores every slow tick made agents take the full
-    state, which the world then had to build and send: 2.2 x the bytes per tick). It drives
-    every tick that comes."""
+    state, which the world then had to build and send: 3.0 x the bytes per agent tick of 100
+    agents). It drives every tick that comes."""
     from swarm.agent.near import LOST_SILENCE
 
     bus = InProcBus()
