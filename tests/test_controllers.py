@@ -239,6 +239,19 @@ def test_dipole_flow_drops_non_finite_peers_and_ignores_far_and_self() -> None:
     np.testing.assert_allclose(ctrl.command(me, crowd, 0.0), [1.0, 0.0])
 
 
+@pytest.mark.parametrize("bad", ["position", "velocity"])
+def test_dipole_flow_stops_on_a_non_finite_own_state(bad: str) -> None:
+    """A NaN in the agent's own state gives a zero command (it gave full speed along x for a
+    NaN position: the goal distance was NaN, the speed limit v_max)."""
+    ctrl = make_controller("dipole-flow", path=path((2, 5), (18, 5)), grid=OPEN)
+    crowd = peers(("a2",), [[12.5, 5.0]], [[-1.0, 0.0]], [R], [0.0])
+    for value in (np.nan, np.inf):
+        pos = (value, 5.0) if bad == "position" else (8.0, 5.0)
+        vel = (value, 0.0) if bad == "velocity" else (1.0, 0.0)
+        me = state("a1", pos, vel, (18.0, 5.0))
+        np.testing.assert_array_equal(ctrl.command(me, crowd, 0.0), [0.0, 0.0])
+
+
 def test_extrapolate_peers_flag_moves_stale_peers() -> None:
     me = state("a1", (8.0, 5.0), (1.0, 0.0), (18.0, 5.0))
     stale = peers(("a2",), [[13.0, 5.0]], [[-1.0, 0.0]], [R], [2.0])  # now at 11 m

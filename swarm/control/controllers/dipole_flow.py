@@ -235,7 +235,13 @@ class DipoleFlowController(PaperDipoleFlowController):
         return t < self._recover_until
 
     def command(self, me: AgentState, peers: Neighbours, t: float) -> FloatArray:
-        """Velocity command (2,) [m/s, world frame]; zero once arrived."""
+        """Velocity command (2,) [m/s, world frame]; zero once arrived, and zero for an own
+        state that is not finite (the agent process checks its states, a library caller may
+        not: a NaN position made the goal distance NaN and the speed the maximum)."""
+        x, y = float(me.position[0]), float(me.position[1])
+        vx, vy = float(me.velocity[0]), float(me.velocity[1])
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(vx) and math.isfinite(vy)):
+            return np.zeros(2)
         if self.arrived(me):
             return np.zeros(2)
         p = self.params
