@@ -268,7 +268,7 @@ class DipoleFlowController(PaperDipoleFlowController):
             v = self.speed(me) * total / norm
         if p.anticipate and len(pos):
             cx, cy = anticipation_at(
-                float(me.position[0]), float(me.position[1]), float(v[0]), float(v[1]),
+                x, y, float(v[0]), float(v[1]),
                 me.radius, pos, vel, radii, float(heading[0]), float(heading[1]),
                 p.anticipation_horizon,
                 p.anticipation_clearance if in_the_open else p.anticipation_clearance_walls,
