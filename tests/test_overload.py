@@ -1,6 +1,7 @@
 """Graceful overload, stepped by hand in-process with a fake wall clock: a starved agent is late,
-not lost; a hung one (silent while the world keeps time) is lost; a realtime world starts its
-clock only once the agents due at the start are ready."""
+not lost; a hung one (silent while the world keeps time) is lost; a token that goes while the
+world is starved (a link whose lease expired) is waited for; a realtime world starts its clock
+only once the agents due at the start are ready."""
 
 from __future__ import annotations
 
@@ -72,6 +73,66 @@ def test_a_starved_agent_is_late_not_lost_and_a_hung_one_is_lost() -> None:
     finally:
         slow.close()
         hung.close()
+        world.close()
+
+
+def _token_again(agent: AgentProcess) -> None:
+    """What Zenoh does when it reopens a link: the agent's token is declared again."""
+    agent._token = agent.transport.declare_token(keys.alive_key("o", agent.config.id))
+
+
+def test_a_token_gone_while_the_world_is_starved_is_waited_for() -> None:
+    """A link starved for its lease is closed and reopened, and its tokens go and come back
+    (a host of 100 agents was declared lost so at 1000 agents, docs/results.md "Scale"). While
+    the world keeps time a token that goes is a loss at once, as the dropout tests require;
+    while the world itself is starved it is waited for, up to ``overload_grace``."""
+    t = [0.0]
+    bus, world, cfg = _setup(t)
+    ids = ("calm", "flap", "dead")
+    agents = {a: _agent(bus, t, a, 3.0 + 3 * k) for k, a in enumerate(ids)}
+    try:
+        while min(_speed(world, a) if a in world.world else 0.0 for a in ids) < 0.5:
+            world.poll()
+            for a in agents.values():
+                assert a.poll() is None
+            t[0] += 0.01
+            assert t[0] < 30
+        assert world.timeliness.overloaded(t[0]) is None  # on time
+        agents["calm"]._token.undeclare()  # the world keeps time: lost at once
+        world.poll()
+        assert world.agents["calm"].status == "lost"
+        t0 = t[0]
+        while t[0] < t0 + 3.0:  # starved: the world polls every 0.3 s (a tick is 0.05 s)
+            t[0] += 0.3
+            world.poll()
+        share = world.timeliness.overloaded(t[0])
+        assert share is not None and share < 0.5
+        went = t[0]
+        agents["flap"]._token.undeclare()
+        agents["dead"]._token.undeclare()
+        while t[0] < went + 2.0:
+            t[0] += 0.3
+            world.poll()
+            assert world.agents["flap"].status == world.agents["dead"].status == "running"
+        _token_again(agents["flap"])  # the link is back
+        while t[0] < went + cfg.overload_grace + 1.0:
+            t[0] += 0.3
+            world.poll()
+        assert world.agents["flap"].status == "running"
+        assert world.agents["dead"].status == "lost"
+        assert f"did not come back in {cfg.overload_grace:g} s" in (world.agents["dead"].reason
+                                                                    or "")  # fmt: skip
+        assert _speed(world, "dead") < 1e-6  # braked by the watchdog while it was waited for
+        assert world.timeliness.extra()["link_flaps"] == 1
+        t1 = t[0]
+        while t[0] < t1 + 3.0:  # the machine recovers: the agent drives on
+            world.poll()
+            assert agents["flap"].poll() is None
+            t[0] += 0.01
+        assert world.agents["flap"].status == "running" and _speed(world, "flap") > 0.5
+    finally:
+        for a in agents.values():
+            a.close()
         world.close()
 
 

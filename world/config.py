@@ -45,6 +45,7 @@ class WorldConfig:
     fail_timeout: float = 10.0
     stale_after: float = 0.5
     silence_timeout: float = 5.0
+    overload_grace: float = 10.0  # a token gone while the world is starved: wait this long
     heartbeat: float = 0.25
     tile_size: float | None = None
     near_size: float | None = None

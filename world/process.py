@@ -22,13 +22,14 @@ The run is over at the time limit, when every scheduled agent is done, or on a `
 signal says nothing: to its agents it is gone, and they wait for it to come back (a restart).
 
 An agent whose token disappears is ``lost`` (``failed`` when the schedule made it fail), its
-body parked where it stops: a dead robot does not vanish. Arrived agents are parked too. In
-realtime a running agent whose commands stop is braked to zero once its last command was
-applied for its ``hold`` (what its safety filter assumed), at the latest after ``stale_after``
-[s, wall] (a robot's watchdog), and declared ``lost`` after ``silence_timeout``: a second
-signal besides its liveliness token. A lost agent whose token comes back (a frozen process
-resumed) is not re-admitted: the world repeats the ``lost`` event ("declared lost") and keeps
-its body parked; the agent exits 3 when it sees that.
+body parked where it stops: a dead robot does not vanish (a starved realtime world waits
+``overload_grace`` for the token to come back: :mod:`world.timeliness`). Arrived agents are
+parked too. In realtime a running agent whose commands stop is braked to zero once its last
+command was applied for its ``hold`` (what its safety filter assumed), at the latest after
+``stale_after`` [s, wall] (a robot's watchdog), and declared ``lost`` after
+``silence_timeout``: a second signal besides its liveliness token. A lost agent whose token
+comes back (a frozen process resumed) is not re-admitted: the world repeats the ``lost`` event
+("declared lost") and keeps its body parked; the agent exits 3 when it sees that.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ from world.config import WorldConfig, controller_radius
 from world.edits import MapEditor
 from world.movers import Movers
 from world.physics import World
+from world.plans import PlanRelay
 from world.record import build_record
 from world.serve import serve
 from world.timeliness import Timeliness
@@ -67,7 +69,6 @@ log = logging.getLogger(__name__)
 
 _EPS = 1e-9
 _REPEAT_AFTER_SPAWN = 0.01  # [s, wall] a new agent subscribes to its tiles after its reply
-_RELAY_EVERY = 5.0  # [s, wall] between repeats of the relayed plans
 
 
 class WorldProcess:
@@ -132,8 +133,7 @@ class WorldProcess:
         self._born = clock()  # on the injectable clock, for the start-up time
         self._map_bytes = m.encode(m.MapData.from_grid(config.grid))
         self.stream: RunStream | None = None  # the run folder written as the run goes
-        self._relayed: dict[str, bytes] = {}  # plans relayed to observers (swarm view)
-        self._relayed_at = clock()
+        self._relay = PlanRelay(transport, w, clock())  # plans relayed to observers
 
     # ------------------------------------------------------------------ properties
     @property
@@ -157,9 +157,8 @@ class WorldProcess:
             return False
         now = self.clock()
         self._read_commands(now)
-        self._read_plans()
-        self._relay_plans(now)
-        self._read_liveliness()
+        self._read_plans(now)
+        self._read_liveliness(now)
         self._read_control()
         self._serve_maps()
         self._serve_stats()
@@ -235,44 +234,33 @@ class WorldProcess:
             elif msg.status == "gave_up":
                 self._finish(a, "lost", "lost", msg.reason or "gave up")
 
-    def _read_plans(self) -> None:
-        for item in self._plans.drain():
-            try:
-                msg = m.decode(item.payload)
-            except m.MessageError as exc:
-                self.drops.drop(exc, item.key)
-                continue
-            if isinstance(msg, m.Plan) and msg.id in self.agents:
-                self.agents[msg.id].replans += int(msg.replan)
-                self.agents[msg.id].planning_s += msg.planning_s
-                self.agents[msg.id].planned = np.array(msg.waypoints)
-                self.agents[msg.id].planned_length = msg.length
-                self._relayed[msg.id] = item.payload
-                self.transport.publish(
-                    keys.relayed_plan_key(self.config.name, msg.id), item.payload
-                )
+    def _read_plans(self, now: float) -> None:
+        for msg, payload in self._relay.take(self._plans.drain(), self.drops, now):
+            if msg.id in self.agents:
+                a = self.agents[msg.id]
+                a.replans += int(msg.replan)
+                a.planning_s += msg.planning_s
+                a.planned = np.array(msg.waypoints)
+                a.planned_length = msg.length
+                self._relay.relay(msg.id, payload)
                 if self.stream is not None:
-                    goal = self.agents[msg.id].request.goal
-                    self.stream.plan(self.time, msg.id, msg.waypoints, goal)
+                    self.stream.plan(self.time, msg.id, msg.waypoints, a.request.goal)
 
-    def _relay_plans(self, now: float) -> None:
-        """Repeat every accepted plan for observers that joined later (every few seconds)."""
-        if self._relayed and now - self._relayed_at >= _RELAY_EVERY:
-            self._relayed_at = now
-            for agent_id, payload in self._relayed.items():
-                self.transport.publish(keys.relayed_plan_key(self.config.name, agent_id), payload)
-
-    def _read_liveliness(self) -> None:
+    def _read_liveliness(self, now: float) -> None:
         prefix = keys.alive_key(self.config.name, "")
+        grace = self.config.overload_grace if self.config.mode == "realtime" else 0.0
         for change in self._alive.drain():
             agent_id = change.key[len(prefix) :] if change.key.startswith(prefix) else ""
             a = self.agents.get(agent_id)
             if change.alive:
                 self._gone.discard(agent_id)
+                waited = self.timeliness.token_back(agent_id, now)
                 if a is not None:
                     a.token_seen = True
                     if a.status in ("lost", "failed"):  # a frozen process resumed: too late
                         self._event("lost", a.id, f"declared lost: {a.reason or a.status}")
+                    elif waited is not None:
+                        log.info(f"agent {a.id}: its token came back after {waited:.1f} s")
                 continue
             self._gone.add(agent_id)
             if a is not None and a.status == "running":
@@ -281,8 +269,17 @@ class WorldProcess:
                 due = due and spec is not None and self.time + _EPS >= float(spec.fail_at or 0.0)
                 if due:
                     self._finish(a, "failed", "failed", "killed on schedule (fail_at)")
+                elif (share := self.timeliness.token_went(agent_id, now, grace)) is not None:
+                    # a link starved for its lease: Zenoh reopens it (world.timeliness)
+                    log.warning(f"agent {agent_id}: its token went while the world is starved "
+                                f"({share:.0%} of its ticks); waiting {grace:g} s")  # fmt: skip
                 else:
                     self._finish(a, "lost", "lost", "its process died or went silent")
+        for agent_id in self.timeliness.tokens_not_back(now, grace):
+            a = self.agents[agent_id]
+            if a.status == "running":  # the watchdog braked its body meanwhile
+                self._finish(a, "lost", "lost", f"its process died or went silent (its token "
+                             f"did not come back in {grace:g} s)")  # fmt: skip
 
     def _read_control(self) -> None:
         for item in self._control.drain():
@@ -549,7 +546,7 @@ class WorldProcess:
             n = len(self._running())
             self._event("started", "", f"{n} agents ready after {t.startup or 0.0:.1f} s")
         late = now - self._tick_wall - t.period if cfg.mode == "realtime" else 0.0
-        t.on_tick([a.id for a in self._running()], late)
+        t.on_tick([a.id for a in self._running()], late, now)
         ids: list[str] = []
         vel: list[tuple[float, float]] = []
         for a in self._running():

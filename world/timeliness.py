@@ -11,6 +11,13 @@ periods): on an overloaded machine every process is starved alike, the world (wh
 than any agent) first, so a slow world suspends the count instead of declaring the starved
 agents lost.
 
+The token has the same blind spot: a link whose keep-alives starve for a lease (two seconds) is
+closed and reopened by Zenoh, and every token on it goes and comes back -- on a machine at ten
+times its CPU budget a live host of 100 agents was declared lost so. :meth:`Timeliness.overloaded`
+tells the world when its own ticks came at less than :data:`OVERLOAD_SHARE` of their rate over
+the last :data:`OVERLOAD_WINDOW` seconds (sustained starvation, not one late tick); a token that
+goes then is waited for (``WorldConfig.overload_grace``) before its agent is declared lost.
+
 It also keeps what the report says about timeliness: per agent the ticks it was running and the
 commands that answered the tick then current (``ticks_answered``), the world's own late ticks,
 and the start-up time (from the world's start to the first tick of its clock; in realtime the
@@ -20,10 +27,18 @@ clock starts only once every agent due at the start has spawned and answered, se
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Timeliness"]
+__all__ = ["OVERLOAD_SHARE", "OVERLOAD_WINDOW", "Timeliness"]
+
+OVERLOAD_WINDOW = 2.0
+"""[s, wall] over which the world's own tick rate tells an overload (a Zenoh lease: what a link
+must starve for before it is closed)."""
+
+OVERLOAD_SHARE = 0.75
+"""Below this share of its nominal ticks in :data:`OVERLOAD_WINDOW` the world is overloaded."""
 
 
 @dataclass
@@ -47,6 +62,9 @@ class Timeliness:
     running_ticks: dict[str, int] = field(default_factory=dict)
     current: dict[str, int] = field(default_factory=dict)  # commands for the current tick
     _last_check: float | None = None
+    _tick_walls: deque[float] = field(default_factory=deque)  # the recent ticks [s, wall]
+    waiting: dict[str, float] = field(default_factory=dict)  # token gone while starved: when
+    link_flaps: int = 0  # tokens that came back while waited for
 
     def start(self, now: float, since: float) -> None:
         """The clock starts now (``since``: the world's own start) [s, wall]."""
@@ -61,14 +79,56 @@ class Timeliness:
         if current:
             self.current[agent_id] = self.current.get(agent_id, 0) + 1
 
-    def on_tick(self, running: list[str], late_by: float) -> None:
-        """A tick ends with ``running`` agents; it started ``late_by`` [s] after its due time."""
+    def on_tick(self, running: list[str], late_by: float, now: float | None = None) -> None:
+        """A tick ends with ``running`` agents; it started ``late_by`` [s] after its due time
+        (``now`` [s, wall]: for :meth:`overloaded`)."""
         self.world_ticks += 1
+        if now is not None:
+            self._tick_walls.append(now)
+            while self._tick_walls and self._tick_walls[0] < now - OVERLOAD_WINDOW:
+                self._tick_walls.popleft()
         self.lag = max(late_by, 0.0)
         if self.lag > self.overload_lag:
             self.world_late_ticks += 1
         for agent_id in running:
             self.running_ticks[agent_id] = self.running_ticks.get(agent_id, 0) + 1
+
+    def overloaded(self, now: float) -> float | None:
+        """The share of its nominal ticks the world made in the last :data:`OVERLOAD_WINDOW`
+        seconds up to ``now`` [s, wall] when below :data:`OVERLOAD_SHARE` (it is starved);
+        ``None`` when it kept time, or its clock has not run that long."""
+        if self.started is None or now - self.started < OVERLOAD_WINDOW or self.period <= 0:
+            return None
+        walls = self._tick_walls
+        while walls and walls[0] < now - OVERLOAD_WINDOW:
+            walls.popleft()
+        share = len(walls) * self.period / OVERLOAD_WINDOW
+        return share if share < OVERLOAD_SHARE else None
+
+    def token_went(self, agent_id: str, now: float, grace: float) -> float | None:
+        """``agent_id``'s token went at ``now`` [s, wall]: the world's share of ticks when it is
+        starved (:meth:`overloaded`; the token is then waited for up to ``grace`` [s]), ``None``
+        when the agent is lost now."""
+        share = self.overloaded(now) if grace > 0 else None
+        if share is not None:
+            self.waiting.setdefault(agent_id, now)
+        return share
+
+    def token_back(self, agent_id: str, now: float) -> float | None:
+        """``agent_id``'s token came back: how long [s] it was waited for (``None``: it was
+        not)."""
+        went = self.waiting.pop(agent_id, None)
+        if went is None:
+            return None
+        self.link_flaps += 1
+        return now - went
+
+    def tokens_not_back(self, now: float, grace: float) -> list[str]:
+        """The agents whose token has been waited for longer than ``grace`` [s] (no longer)."""
+        out = [a for a, went in self.waiting.items() if now - went > grace]
+        for agent_id in out:
+            del self.waiting[agent_id]
+        return out
 
     def silence(self, running: list[str], now: float) -> list[tuple[str, float]]:
         """Count silence up to ``now`` [s, wall] (only while the world is on time); the agents
@@ -99,6 +159,7 @@ class Timeliness:
             },
             "world_ticks": self.world_ticks,
             "world_late_ticks": self.world_late_ticks,
+            "link_flaps": self.link_flaps,
         }
         if self.startup is not None:
             out["startup_s"] = self.startup
