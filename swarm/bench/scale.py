@@ -21,7 +21,10 @@ Per run (``runs`` in the JSON):
 * ``agent_cpu_pct_median`` [% of one core] and ``agent_pss_mib_median`` [MiB] per agent over the
   window (a host's CPU and PSS divided among its agents); ``world_cpu_pct``;
 * ``startup_s``: from the world's start to its clock's start (every agent spawned and
-  answered), the launcher's pacing included.
+  answered), the launcher's pacing included;
+* ``lost``: agents the world declared lost; ``link_flaps``: tokens that went while the world was
+  starved and came back within its ``overload_grace`` (a link reopened, not a loss:
+  ``docs/runtime.md``, "Late or gone").
 
 First, unless ``--no-agent-cost``, the cost of one agent process alone (``agent`` in the JSON,
 :mod:`swarm.bench.agent_cost`): CPU and wall time from ``swarm agent`` to its first command,
@@ -285,6 +288,7 @@ def _measure(
         "startup_s": extra.get("startup_s"),
         "arrived_or_driving": sum(a["status"] in ("arrived", "timeout") for a in report["agents"]),
         "lost": report.get("statuses", {}).get("lost", 0),
+        "link_flaps": extra.get("link_flaps", 0),
         "coverage_short_ticks": sum(s["coverage_short"] for s in stats),
         "world_late_ticks": extra.get("world_late_ticks"),
         "world_ticks": extra.get("world_ticks"),
@@ -355,7 +359,8 @@ def main(args: argparse.Namespace) -> int:
                       f(r["bytes_in_per_agent_tick"], 0), f(r["msgs_in_per_agent_tick"]),
                       f(r["agent_cpu_pct_median"], 2), f(r["agent_pss_mib_median"]),
                       f(r["world_cpu_pct"]), f(r["total_pss_mib"], 0), f(r["startup_s"]),
-                      str(r["lost"]), str(r["arrived"]), str(r["contacts"]))  # fmt: skip
+                      str(r["lost"]) + (f" ({r['link_flaps']} back)" if r["link_flaps"] else ""),
+                      str(r["arrived"]), str(r["contacts"]))  # fmt: skip
     Console(width=None if sys.stdout.isatty() else 170).print(table)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
