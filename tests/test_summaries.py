@@ -1,6 +1,6 @@
 """What a user reads after a run: the verdict says why a run is not a success, units in the
 table headers, long reasons below the table, a legend in the figure, the served world's report
-names the controllers its agents ran."""
+names the controllers its agents ran, a realtime run says how it kept time."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from swarm.agent.process import AgentConfig, AgentProcess
 from swarm.core.errors import EXIT_OK
 from swarm.core.maps import load_map
 from swarm.results.plotting import plot_run
-from swarm.results.report import report_dict, summary_table, verdict
+from swarm.results.report import report_dict, summary_table, timeliness, verdict
 from swarm.transport.inproc import InProcBus
 from world.process import WorldConfig, WorldProcess
 
@@ -100,3 +100,22 @@ def test_a_served_world_names_the_controllers_its_agents_ran() -> None:
         for a in agents:
             a.close()
         world.close()
+
+
+def test_a_realtime_run_says_how_it_kept_time_and_when_the_machine_was_overloaded() -> None:
+    rep = report_dict(_record())
+    assert timeliness(rep) is None  # lockstep: the world waits, nothing to say
+    counts = {"ticks_answered": {"fraction": 0.99}, "world_ticks": 800, "world_late_ticks": 3,
+              "latency_ms": {"median": 9.0, "p99": 31.0, "count": 7900}}  # fmt: skip
+    rep |= {"mode": "realtime", "extra": dict(rep["extra"]) | counts}
+    said = timeliness(rep)
+    assert said == ("realtime: 99% of the ticks answered in time (p99 31 ms); the world late on "
+                    "3 of its 800 ticks", False)  # fmt: skip
+    assert said[0] in _text(rep, width=200).split("└")[1]
+    rep["extra"] |= {"ticks_answered": {"fraction": 0.45}, "world_late_ticks": 176,
+                     "link_flaps": 100}  # fmt: skip
+    text, overloaded = timeliness(rep) or ("", False)
+    assert overloaded and "45% of the ticks" in text and "176 of its 800" in text
+    assert "100 tokens went and came back" in text and "--agents-per-process" in text
+    rep["extra"] |= {"ticks_answered": {"fraction": 0.99}, "world_late_ticks": 41}
+    assert (timeliness(rep) or ("", False))[1]  # the world itself late on 1 tick in 20

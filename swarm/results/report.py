@@ -28,8 +28,12 @@ __all__ = [
     "load_report",
     "report_dict",
     "summary_table",
+    "timeliness",
     "verdict",
 ]
+
+IN_TIME = 0.95
+"""Below this share of ticks answered in time a realtime run is reported as overloaded."""
 
 REPORT_FILE = "report.json"
 
@@ -225,6 +229,29 @@ def verdict(report: Mapping[str, Any]) -> str:
     return "no success: " + ("; ".join(why) if why else "see report.json")
 
 
+def timeliness(report: Mapping[str, Any]) -> tuple[str, bool] | None:
+    """How a realtime run kept time, in words, and whether the machine was overloaded (fewer
+    than :data:`IN_TIME` of the ticks answered in time, or the world late on more than one tick
+    in twenty); ``None`` for lockstep or without the world's counts."""
+    extra = report.get("extra") or {}
+    answered = (extra.get("ticks_answered") or {}).get("fraction")
+    ticks, late = extra.get("world_ticks"), extra.get("world_late_ticks")
+    if report.get("mode") != "realtime" or answered is None or not ticks:
+        return None
+    p99 = (extra.get("latency_ms") or {}).get("p99")
+    text = (f"realtime: {answered:.0%} of the ticks answered in time"
+            + (f" (p99 {p99:.0f} ms)" if p99 is not None else "")
+            + f"; the world late on {late or 0} of its {ticks} ticks")  # fmt: skip
+    flaps = int(extra.get("link_flaps") or 0)
+    if flaps:
+        text += f"; {flaps} tokens went and came back (starved links, not lost)"
+    overloaded = answered < IN_TIME or (late or 0) > ticks / 20
+    if overloaded:
+        text += (" -- overloaded: host the agents in fewer processes (--agents-per-process K), "
+                 "lower the [world] rate or use more cores (docs/runtime.md)")  # fmt: skip
+    return text, overloaded
+
+
 def summary_table(record: RunRecord | Mapping[str, Any]) -> RenderableType:
     """The summary of a run (a :class:`RunRecord` or a loaded ``report.json``) for a terminal:
     one row per agent (units in the headers), the totals in the caption, then the verdict
@@ -276,5 +303,8 @@ def summary_table(record: RunRecord | Mapping[str, Any]) -> RenderableType:
         if a.get("reason") and status != "arrived":
             below.append(f"{a.get('id')} ({status}): ", style=style)
             below.append(f"{a.get('reason')}\n")
+    kept = timeliness(rep)
+    if kept is not None:
+        below.append(kept[0] + "\n", style="yellow" if kept[1] else "")
     below.rstrip()
     return Group(table, below)
