@@ -156,6 +156,7 @@ class WorldProcess:
         if self.finished:
             return False
         now = self.clock()
+        self.timeliness.on_poll(now)
         self._read_commands(now)
         self._read_plans(now)
         self._read_liveliness(now)

@@ -14,9 +14,11 @@ agents lost.
 The token has the same blind spot: a link whose keep-alives starve for a lease (two seconds) is
 closed and reopened by Zenoh, and every token on it goes and comes back -- on a machine at ten
 times its CPU budget a live host of 100 agents was declared lost so. :meth:`Timeliness.overloaded`
-tells the world when its own ticks came at less than :data:`OVERLOAD_SHARE` of their rate over
-the last :data:`OVERLOAD_WINDOW` seconds (sustained starvation, not one late tick); a token that
-goes then is waited for (``WorldConfig.overload_grace``) before its agent is declared lost.
+tells the world when, over the last :data:`OVERLOAD_WINDOW` seconds, its own ticks came at less
+than :data:`OVERLOAD_SHARE` of their rate, or its polls (at least one a period, also while it
+holds its clock at the start) came so late that more than ``1 - OVERLOAD_SHARE`` of the window
+was lost to waiting for the CPU: sustained starvation, not one late tick. A token that goes then
+is waited for (``WorldConfig.overload_grace``) before its agent is declared lost.
 
 It also keeps what the report says about timeliness: per agent the ticks it was running and the
 commands that answered the tick then current (``ticks_answered``), the world's own late ticks,
@@ -63,6 +65,8 @@ class Timeliness:
     current: dict[str, int] = field(default_factory=dict)  # commands for the current tick
     _last_check: float | None = None
     _tick_walls: deque[float] = field(default_factory=deque)  # the recent ticks [s, wall]
+    _stalls: deque[tuple[float, float]] = field(default_factory=deque)  # (wall, late by) polls
+    _last_poll: float | None = None
     waiting: dict[str, float] = field(default_factory=dict)  # token gone while starved: when
     link_flaps: int = 0  # tokens that came back while waited for
 
@@ -93,16 +97,27 @@ class Timeliness:
         for agent_id in running:
             self.running_ticks[agent_id] = self.running_ticks.get(agent_id, 0) + 1
 
+    def on_poll(self, now: float) -> None:
+        """The world polls at ``now`` [s, wall] (it polls at least once a period)."""
+        if self._last_poll is not None and now - self._last_poll > 2.0 * self.period:
+            self._stalls.append((now, now - self._last_poll - self.period))
+        self._last_poll = now
+
     def overloaded(self, now: float) -> float | None:
-        """The share of its nominal ticks the world made in the last :data:`OVERLOAD_WINDOW`
-        seconds up to ``now`` [s, wall] when below :data:`OVERLOAD_SHARE` (it is starved);
-        ``None`` when it kept time, or its clock has not run that long."""
-        if self.started is None or now - self.started < OVERLOAD_WINDOW or self.period <= 0:
+        """When the world is starved (the module docstring): the share of its nominal ticks it
+        made in the last :data:`OVERLOAD_WINDOW` seconds up to ``now`` [s, wall], or the share
+        of that window it was not stalled in, whichever is lower; ``None`` when it kept time."""
+        if self.period <= 0:
             return None
-        walls = self._tick_walls
-        while walls and walls[0] < now - OVERLOAD_WINDOW:
-            walls.popleft()
-        share = len(walls) * self.period / OVERLOAD_WINDOW
+        since = now - OVERLOAD_WINDOW
+        while self._stalls and self._stalls[0][0] < since:
+            self._stalls.popleft()
+        share = 1.0 - min(sum(late for _, late in self._stalls) / OVERLOAD_WINDOW, 1.0)
+        if self.started is not None and now - self.started >= OVERLOAD_WINDOW:
+            walls = self._tick_walls
+            while walls and walls[0] < since:
+                walls.popleft()
+            share = min(share, len(walls) * self.period / OVERLOAD_WINDOW)
         return share if share < OVERLOAD_SHARE else None
 
     def token_went(self, agent_id: str, now: float, grace: float) -> float | None:

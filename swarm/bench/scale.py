@@ -22,7 +22,8 @@ Per run (``runs`` in the JSON):
   window (a host's CPU and PSS divided among its agents); ``world_cpu_pct``;
 * ``startup_s``: from the world's start to its clock's start (every agent spawned and
   answered), the launcher's pacing included;
-* ``lost``: agents the world declared lost; ``link_flaps``: tokens that went while the world was
+* ``lost``: agents the world declared lost (``lost_reasons``: how many for each reason);
+  ``link_flaps``: tokens that went while the world was
   starved and came back within its ``overload_grace`` (a link reopened, not a loss:
   ``docs/runtime.md``, "Late or gone").
 
@@ -165,6 +166,16 @@ def _hosted(cmd: str) -> int:
     return len(ids.split(","))
 
 
+def _reasons(report: dict[str, Any], status: str) -> dict[str, int]:
+    """How many agents of ``status`` ended for each reason (the report's, as given)."""
+    out: dict[str, int] = {}
+    for a in report.get("agents", []):
+        if a.get("status") == status:
+            why = str(a.get("reason") or "")
+            out[why] = out.get(why, 0) + 1
+    return out
+
+
 def run_one(
     n: int, *, rate: float, seconds: float, warmup: float, single_max: int, host_size: int
 ) -> dict[str, Any]:
@@ -289,6 +300,7 @@ def _measure(
         "arrived_or_driving": sum(a["status"] in ("arrived", "timeout") for a in report["agents"]),
         "lost": report.get("statuses", {}).get("lost", 0),
         "link_flaps": extra.get("link_flaps", 0),
+        "lost_reasons": _reasons(report, "lost"),
         "coverage_short_ticks": sum(s["coverage_short"] for s in stats),
         "world_late_ticks": extra.get("world_late_ticks"),
         "world_ticks": extra.get("world_ticks"),
