@@ -1,6 +1,7 @@
 """Graceful overload, stepped by hand in-process with a fake wall clock: a starved agent is late,
-not lost; a hung one (silent while the world keeps time) is lost; a realtime world starts its
-clock only once the agents due at the start are ready."""
+not lost; a hung one (silent while the world keeps time) is lost; a token that goes while the
+world is starved (a link whose lease expired) is waited for; a realtime world starts its clock
+only once the agents due at the start are ready."""
 
 from __future__ import annotations
 
@@ -72,6 +73,117 @@ def test_a_starved_agent_is_late_not_lost_and_a_hung_one_is_lost() -> None:
     finally:
         slow.close()
         hung.close()
+        world.close()
+
+
+def _token_again(agent: AgentProcess) -> None:
+    """What Zenoh does when it reopens a link: the agent's token is declared again."""
+    agent._token = agent.transport.declare_token(keys.alive_key("o", agent.config.id))
+
+
+def test_a_token_gone_while_the_world_is_starved_is_waited_for() -> None:
+    """A link starved for its lease is closed and reopened, and its tokens go and come back
+    (a host of 100 agents was declared lost so at 1000 agents, docs/results.md "Scale"). While
+    the world keeps time a token that goes is a loss at once, as the dropout tests require;
+    while the world itself is starved it is waited for, up to ``overload_grace``."""
+    t = [0.0]
+    bus, world, cfg = _setup(t)
+    ids = ("calm", "flap", "dead")
+    agents = {a: _agent(bus, t, a, 3.0 + 3 * k) for k, a in enumerate(ids)}
+    try:
+        while min(_speed(world, a) if a in world.world else 0.0 for a in ids) < 0.5:
+            world.poll()
+            for a in agents.values():
+                assert a.poll() is None
+            t[0] += 0.01
+            assert t[0] < 30
+        assert world.timeliness.overloaded(t[0]) is None  # on time
+        agents["calm"]._token.undeclare()  # the world keeps time: lost at once
+        world.poll()
+        assert world.agents["calm"].status == "lost"
+        t0 = t[0]
+        while t[0] < t0 + 3.0:  # starved: the world polls every 0.3 s (a tick is 0.05 s)
+            t[0] += 0.3
+            world.poll()
+        share = world.timeliness.overloaded(t[0])
+        assert share is not None and share < 0.5
+        went = t[0]
+        agents["flap"]._token.undeclare()
+        agents["dead"]._token.undeclare()
+        while t[0] < went + 2.0:
+            t[0] += 0.3
+            world.poll()
+            assert world.agents["flap"].status == world.agents["dead"].status == "running"
+        _token_again(agents["flap"])  # the link is back
+        while t[0] < went + cfg.overload_grace + 1.0:
+            t[0] += 0.3
+            world.poll()
+        assert world.agents["flap"].status == "running"
+        assert world.agents["dead"].status == "lost"
+        assert f"did not come back in {cfg.overload_grace:g} s" in (world.agents["dead"].reason
+                                                                    or "")  # fmt: skip
+        assert _speed(world, "dead") < 1e-6  # braked by the watchdog while it was waited for
+        assert world.timeliness.extra()["link_flaps"] == 1
+        t1 = t[0]
+        while t[0] < t1 + 3.0:  # the machine recovers: the agent drives on
+            world.poll()
+            assert agents["flap"].poll() is None
+            t[0] += 0.01
+        assert world.agents["flap"].status == "running" and _speed(world, "flap") > 0.5
+    finally:
+        for a in agents.values():
+            a.close()
+        world.close()
+
+
+def test_a_token_gone_while_the_world_is_starved_at_the_start_is_waited_for() -> None:
+    """Before its clock runs (waiting for the agents due at the start: seconds for 1000 agents
+    in hosts, on a machine at its limit) the world has no ticks to tell an overload by: its late
+    polls tell it."""
+    t = [0.0]
+    specs = (
+        AgentSpec("early", (3.0, 3.0), (20.0, 3.0)),
+        AgentSpec("late", (3.0, 6.0), (20.0, 6.0)),
+    )
+    bus, world, _cfg = _setup(t, specs)
+    early = _agent(bus, t, "early", 3.0)
+    try:
+        while early._phase != "run" and t[0] < 10:
+            world.poll()
+            assert early.poll() is None
+            t[0] += 0.01
+        assert world.timeliness.started is None and world.agents["early"].status == "running"
+        early._token.undeclare()  # on time: lost at once, as before the clock runs
+        early._token = None
+        world.poll()
+        assert world.agents["early"].status == "lost"
+    finally:
+        early.close()
+        world.close()
+    t = [0.0]
+    bus, world, _cfg = _setup(t, specs)
+    early = _agent(bus, t, "early", 3.0)
+    try:
+        while early._phase != "run" and t[0] < 10:
+            world.poll()
+            assert early.poll() is None
+            t[0] += 0.01
+        t0 = t[0]
+        while t[0] < t0 + 2.5:  # starved while holding its clock
+            t[0] += 0.3
+            world.poll()
+        assert world.timeliness.started is None and world.timeliness.overloaded(t[0]) is not None
+        early._token.undeclare()
+        for _ in range(5):
+            t[0] += 0.3
+            world.poll()
+        assert world.agents["early"].status == "running"
+        _token_again(early)
+        world.poll()
+        assert world.agents["early"].status == "running"
+        assert world.timeliness.link_flaps == 1
+    finally:
+        early.close()
         world.close()
 
 
