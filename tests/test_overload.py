@@ -15,6 +15,7 @@ from swarm.transport.inproc import InProcBus
 from swarm.wire import keys
 from swarm.wire import messages as m
 from world.process import WorldConfig, WorldProcess
+from world.timeliness import POLL_EVERY, Timeliness
 
 
 def _setup(
@@ -256,4 +257,71 @@ def test_an_agent_that_could_not_listen_does_not_call_the_world_gone(monkeypatch
     finally:
         p.close()
         q.close()
+        world.close()
+
+
+def test_the_world_tells_starvation_by_its_pace_not_by_its_own_sleep() -> None:
+    """Ticks at two thirds of the rate (polls every 1.5 periods, none of them a stall) are an
+    overload; a world that sleeps its longest poll interval at a high rate (40 Hz, period 25 ms,
+    polls every 50 ms while it holds its clock) is not."""
+    slow = Timeliness(0.05, 0.025, 5.0)
+    slow.start(0.0, 0.0)
+    now = 0.0
+    while now < 3.0:
+        now += 0.075
+        slow.on_poll(now)
+        slow.on_tick([], 0.025, now)
+    share = slow.overloaded(now)
+    assert share is not None and abs(share - 2 / 3) < 0.05
+    idle = Timeliness(0.025, 0.0125, 5.0)  # held: no clock, polls every POLL_EVERY
+    now = 0.0
+    while now < 3.0:
+        now += POLL_EVERY
+        idle.on_poll(now)
+    assert idle.overloaded(now) is None
+    for _ in range(3):  # three polls 0.3 s late in 2 s: more than a quarter lost
+        now += POLL_EVERY + 0.3
+        idle.on_poll(now)
+    assert idle.overloaded(now) is not None
+
+
+def test_an_agent_that_asks_again_for_its_body_is_not_refused_as_a_stranger() -> None:
+    """After a flap an agent that saw the world's token go asks for its body again (same
+    process): the world answers "already" (the agent goes on) without a ``refused`` event; a
+    request for the same id from another process is refused as before."""
+    t = [0.0]
+    bus, world, _cfg = _setup(t)
+    me = bus.endpoint()
+    events = me.subscribe(keys.events_key("o"), capacity=100)
+
+    def ask(pid: int) -> m.SpawnReply:
+        req = m.SpawnRequest("a1", (3.0, 3.0), (20.0, 3.0), 0.3, 1.0, "flow", pid=pid)
+        pending = me.query(keys.spawn_key("o"), m.encode(req), 5.0)
+        while not (got := pending.poll()) and t[0] < 10:
+            world.poll()
+            t[0] += 0.01
+        assert got, "no spawn reply"
+        reply = m.decode(got[0])
+        assert isinstance(reply, m.SpawnReply)
+        return reply
+
+    def refused() -> list[str]:
+        evs = [m.decode(e.payload) for e in events.drain()]
+        return [e.detail for e in evs if isinstance(e, m.Event) and e.kind == "refused"]
+
+    try:
+        token = me.declare_token(keys.alive_key("o", "a1"))
+        assert ask(4242).accepted
+        me.publish(keys.cmd_key("o", "a1"), m.encode(m.Command("a1", 0, (0.0, 0.0))))
+        for _ in range(20):  # the clock starts once the agent answered
+            world.poll()
+            t[0] += 0.01
+        assert world.tick > 0
+        again = ask(4242)
+        assert not again.accepted and "already" in again.reason
+        assert refused() == []
+        other = ask(4343)
+        assert not other.accepted and len(refused()) == 1
+        token.undeclare()
+    finally:
         world.close()

@@ -28,11 +28,9 @@ class PlanRelay:
         self.plans: dict[str, bytes] = {}  # agent id -> its last plan as received
         self._repeated = now
 
-    def take(
-        self, items: Iterable[Received], drops: m.DropCounter, now: float
-    ) -> list[tuple[m.Plan, bytes]]:
-        """The plans among ``items`` with their payloads (anything else dropped and counted
-        in ``drops``); repeats the relayed plans when one :data:`RELAY_EVERY` has passed."""
+    def take(self, items: Iterable[Received], drops: m.DropCounter) -> list[tuple[m.Plan, bytes]]:
+        """The plans among ``items`` with their payloads (a malformed message is dropped and
+        counted in ``drops``, any other message skipped)."""
         out = []
         for item in items:
             try:
@@ -42,11 +40,14 @@ class PlanRelay:
                 continue
             if isinstance(msg, m.Plan):
                 out.append((msg, item.payload))
+        return out
+
+    def repeat(self, now: float) -> None:
+        """Relay every plan again when :data:`RELAY_EVERY` [s] passed since the last repeat."""
         if self.plans and now - self._repeated >= RELAY_EVERY:
             self._repeated = now
             for agent_id, payload in self.plans.items():
                 self.transport.publish(keys.relayed_plan_key(self.world, agent_id), payload)
-        return out
 
     def relay(self, agent_id: str, payload: bytes) -> None:
         """Relay ``agent_id``'s plan now, and with every repeat from now on."""

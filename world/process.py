@@ -58,7 +58,7 @@ from world.physics import World
 from world.plans import PlanRelay
 from world.record import build_record
 from world.serve import serve
-from world.timeliness import Timeliness
+from world.timeliness import POLL_EVERY, Timeliness
 
 if TYPE_CHECKING:
     from swarm.results.stream import RunStream
@@ -199,8 +199,8 @@ class WorldProcess:
         """Wall seconds the driver may sleep before the next :meth:`poll` is due."""
         if self._paced() and not self._held:  # holding: it waits for a request (it wakes on one)
             period = 1.0 / (self.config.rate * self.config.realtime_factor)
-            return max(0.0, min(0.05, self._tick_wall + period - self.clock()))
-        return 0.05
+            return max(0.0, min(POLL_EVERY, self._tick_wall + period - self.clock()))
+        return POLL_EVERY
 
     # ------------------------------------------------------------------ inputs
     def _read_commands(self, now: float) -> None:
@@ -236,7 +236,7 @@ class WorldProcess:
                 self._finish(a, "lost", "lost", msg.reason or "gave up")
 
     def _read_plans(self, now: float) -> None:
-        for msg, payload in self._relay.take(self._plans.drain(), self.drops, now):
+        for msg, payload in self._relay.take(self._plans.drain(), self.drops):
             if msg.id in self.agents:
                 a = self.agents[msg.id]
                 a.replans += int(msg.replan)
@@ -246,6 +246,7 @@ class WorldProcess:
                 self._relay.relay(msg.id, payload)
                 if self.stream is not None:
                     self.stream.plan(self.time, msg.id, msg.waypoints, a.request.goal)
+        self._relay.repeat(now)
 
     def _read_liveliness(self, now: float) -> None:
         prefix = keys.alive_key(self.config.name, "")
@@ -253,9 +254,10 @@ class WorldProcess:
         for change in self._alive.drain():
             agent_id = change.key[len(prefix) :] if change.key.startswith(prefix) else ""
             a = self.agents.get(agent_id)
+            running = a is not None and a.status == "running"
             if change.alive:
                 self._gone.discard(agent_id)
-                waited = self.timeliness.token_back(agent_id, now)
+                waited = self.timeliness.token_back(agent_id, now, running)
                 if a is not None:
                     a.token_seen = True
                     if a.status in ("lost", "failed"):  # a frozen process resumed: too late
@@ -264,23 +266,31 @@ class WorldProcess:
                         log.info(f"agent {a.id}: its token came back after {waited:.1f} s")
                 continue
             self._gone.add(agent_id)
-            if a is not None and a.status == "running":
-                spec = self._schedule.get(agent_id)
-                due = spec is not None and spec.fail_at is not None
-                due = due and spec is not None and self.time + _EPS >= float(spec.fail_at or 0.0)
-                if due:
-                    self._finish(a, "failed", "failed", "killed on schedule (fail_at)")
-                elif (share := self.timeliness.token_went(agent_id, now, grace)) is not None:
-                    # a link starved for its lease: Zenoh reopens it (world.timeliness)
-                    log.warning(f"agent {agent_id}: its token went while the world is starved "
-                                f"({share:.0%} of its ticks); waiting {grace:g} s")  # fmt: skip
-                else:
-                    self._finish(a, "lost", "lost", "its process died or went silent")
+            if not running or a is None:
+                continue
+            share = None if self._fail_due(a) else self.timeliness.token_went(agent_id, now, grace)
+            if share is not None:
+                # a link starved for its lease: Zenoh reopens it (world.timeliness)
+                log.warning(f"agent {agent_id}: its token went while the world is starved "
+                            f"(at {share:.0%} of its pace); waiting {grace:g} s")  # fmt: skip
+            else:
+                self._token_gone(a, "its process died or went silent")
         for agent_id in self.timeliness.tokens_not_back(now, grace):
-            a = self.agents[agent_id]
-            if a.status == "running":  # the watchdog braked its body meanwhile
-                self._finish(a, "lost", "lost", f"its process died or went silent (its token "
-                             f"did not come back in {grace:g} s)")  # fmt: skip
+            if self.agents[agent_id].status == "running":  # braked by the watchdog meanwhile
+                self._token_gone(self.agents[agent_id], "its process died or went silent (its "
+                                 f"token did not come back in {grace:g} s)")  # fmt: skip
+
+    def _fail_due(self, a: WorldAgent) -> bool:
+        """Whether the schedule makes ``a`` fail by now (its ``fail_at``)."""
+        spec = self._schedule.get(a.id)
+        return spec is not None and spec.fail_at is not None and self.time + _EPS >= spec.fail_at
+
+    def _token_gone(self, a: WorldAgent, why: str) -> None:
+        """``a``'s token is gone for good: ``failed`` when its ``fail_at`` is due, else lost."""
+        if self._fail_due(a):
+            self._finish(a, "failed", "failed", "killed on schedule (fail_at)")
+        else:
+            self._finish(a, "lost", "lost", why)
 
     def _read_control(self) -> None:
         for item in self._control.drain():
@@ -443,6 +453,12 @@ class WorldProcess:
             reason = bad.reason if bad is not None else reason
             if reason is None and req.id in self.agents:
                 reason = f"agent id {req.id!r} was already used in this run"
+            a = self.agents.get(req.id)
+            if reason is not None and a is not None and a.status == "running" and (
+                    req.pid is not None and a.request.pid == req.pid):  # fmt: skip
+                q.reply(m.encode(m.SpawnReply(req.id, False, reason)))  # "already": it goes on
+                log.info("agent %s asked again for its body (its link came back)", req.id)
+                continue
             if reason is not None:
                 wrong = bool(bad and bad.bad_input)
                 q.reply(m.encode(m.SpawnReply(req.id, False, reason, bad_input=wrong)))
@@ -457,28 +473,12 @@ class WorldProcess:
             if req.id in self._gone:
                 self._gone.discard(req.id)
             cfg = self.config
-            q.reply(
-                m.encode(
-                    m.SpawnReply(
-                        req.id,
-                        True,
-                        "",
-                        dt=cfg.dt,
-                        rate=cfg.rate,
-                        mode=cfg.mode,
-                        tick=self.tick,
-                        time=self.time,
-                        seed=cfg.seed,
-                        controller=cfg.controller,
-                        params=dict(cfg.params),
-                        neighbour_radius=DEFAULT_NEIGHBOUR_RADIUS,
-                        realtime_factor=cfg.realtime_factor,
-                        tile_size=self._states.tile_size,
-                        tile_origin=self._states.origin,
-                        near_size=self._states.near_size,
-                    )
-                )
-            )
+            q.reply(m.encode(m.SpawnReply(
+                req.id, True, "", dt=cfg.dt, rate=cfg.rate, mode=cfg.mode, tick=self.tick,
+                time=self.time, seed=cfg.seed, controller=cfg.controller, params=dict(cfg.params),
+                neighbour_radius=DEFAULT_NEIGHBOUR_RADIUS, realtime_factor=cfg.realtime_factor,
+                tile_size=self._states.tile_size, tile_origin=self._states.origin,
+                near_size=self._states.near_size)))  # fmt: skip
             self._event("spawned", req.id, f"pid {req.pid}")
             self._spawned_wall = self.clock()
             log.info(f"spawned agent {req.id} at {req.start}, goal {req.goal}, radius "

@@ -15,10 +15,13 @@ The token has the same blind spot: a link whose keep-alives starve for a lease (
 closed and reopened by Zenoh, and every token on it goes and comes back -- on a machine at ten
 times its CPU budget a live host of 100 agents was declared lost so. :meth:`Timeliness.overloaded`
 tells the world when, over the last :data:`OVERLOAD_WINDOW` seconds, its own ticks came at less
-than :data:`OVERLOAD_SHARE` of their rate, or its polls (at least one a period, also while it
-holds its clock at the start) came so late that more than ``1 - OVERLOAD_SHARE`` of the window
-was lost to waiting for the CPU: sustained starvation, not one late tick. A token that goes then
-is waited for (``WorldConfig.overload_grace``) before its agent is declared lost.
+than :data:`OVERLOAD_SHARE` of their rate, or its polls (one at least every period or
+:data:`POLL_EVERY`, also while it holds its clock at the start) came so late that more than
+``1 - OVERLOAD_SHARE`` of the window was lost to waiting for the CPU: starvation adding up to
+half a second in two, not one late tick. A token that goes then is waited for
+(``WorldConfig.overload_grace``) before its agent is declared lost. Only the world's own
+starvation counts: an agent host starved on another machine while the world keeps time is
+declared lost when its tokens go, as any crash.
 
 It also keeps what the report says about timeliness: per agent the ticks it was running and the
 commands that answered the tick then current (``ticks_answered``), the world's own late ticks,
@@ -41,6 +44,10 @@ must starve for before it is closed)."""
 
 OVERLOAD_SHARE = 0.75
 """Below this share of its nominal ticks in :data:`OVERLOAD_WINDOW` the world is overloaded."""
+
+POLL_EVERY = 0.05
+"""[s, wall] the longest the world sleeps between two polls (``WorldProcess.next_wakeup``; less
+when its next tick is due sooner)."""
 
 
 @dataclass
@@ -98,15 +105,20 @@ class Timeliness:
             self.running_ticks[agent_id] = self.running_ticks.get(agent_id, 0) + 1
 
     def on_poll(self, now: float) -> None:
-        """The world polls at ``now`` [s, wall] (it polls at least once a period)."""
-        if self._last_poll is not None and now - self._last_poll > 2.0 * self.period:
-            self._stalls.append((now, now - self._last_poll - self.period))
+        """The world polls at ``now`` [s, wall]: a poll more than twice its cadence (its period,
+        at least :data:`POLL_EVERY`) after the last one came late by the excess (a stall)."""
+        cadence = max(self.period, POLL_EVERY)
+        if self._last_poll is not None and now - self._last_poll > 2.0 * cadence:
+            self._stalls.append((now, now - self._last_poll - cadence))
+        while self._stalls and self._stalls[0][0] < now - OVERLOAD_WINDOW:
+            self._stalls.popleft()
         self._last_poll = now
 
     def overloaded(self, now: float) -> float | None:
-        """When the world is starved (the module docstring): the share of its nominal ticks it
-        made in the last :data:`OVERLOAD_WINDOW` seconds up to ``now`` [s, wall], or the share
-        of that window it was not stalled in, whichever is lower; ``None`` when it kept time."""
+        """When the world is starved (the module docstring): its pace, the share of its nominal
+        ticks it made in the last :data:`OVERLOAD_WINDOW` seconds up to ``now`` [s, wall] or the
+        share of that window it was not stalled in, whichever is lower; ``None`` when it kept
+        time."""
         if self.period <= 0:
             return None
         since = now - OVERLOAD_WINDOW
@@ -121,21 +133,21 @@ class Timeliness:
         return share if share < OVERLOAD_SHARE else None
 
     def token_went(self, agent_id: str, now: float, grace: float) -> float | None:
-        """``agent_id``'s token went at ``now`` [s, wall]: the world's share of ticks when it is
-        starved (:meth:`overloaded`; the token is then waited for up to ``grace`` [s]), ``None``
-        when the agent is lost now."""
+        """``agent_id``'s token went at ``now`` [s, wall]: the world's pace when it is starved
+        (:meth:`overloaded`; the token is then waited for up to ``grace`` [s]), ``None`` when the
+        agent is lost now."""
         share = self.overloaded(now) if grace > 0 else None
         if share is not None:
             self.waiting.setdefault(agent_id, now)
         return share
 
-    def token_back(self, agent_id: str, now: float) -> float | None:
+    def token_back(self, agent_id: str, now: float, running: bool) -> float | None:
         """``agent_id``'s token came back: how long [s] it was waited for (``None``: it was
-        not)."""
+        not); a flap of the link when the agent is still ``running`` (counted)."""
         went = self.waiting.pop(agent_id, None)
         if went is None:
             return None
-        self.link_flaps += 1
+        self.link_flaps += int(running)
         return now - went
 
     def tokens_not_back(self, now: float, grace: float) -> list[str]:
