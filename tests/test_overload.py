@@ -273,10 +273,10 @@ def test_the_world_tells_starvation_by_its_pace_not_by_its_own_sleep() -> None:
         slow.on_tick([], 0.025, now)
     share = slow.overloaded(now)
     assert share is not None and abs(share - 2 / 3) < 0.05
-    idle = Timeliness(0.025, 0.0125, 5.0)  # held: no clock, polls every POLL_EVERY
+    idle = Timeliness(0.025, 0.0125, 5.0)  # held: no clock, polls every POLL_EVERY (and a bit)
     now = 0.0
     while now < 3.0:
-        now += POLL_EVERY
+        now += 1.2 * POLL_EVERY
         idle.on_poll(now)
     assert idle.overloaded(now) is None
     for _ in range(3):  # three polls 0.3 s late in 2 s: more than a quarter lost
