@@ -137,23 +137,31 @@ def test_a_token_gone_while_the_world_is_starved_is_waited_for() -> None:
         world.close()
 
 
+_EARLY_LATE = (
+    AgentSpec("early", (3.0, 3.0), (20.0, 3.0)),
+    AgentSpec("late", (3.0, 6.0), (20.0, 6.0)),
+)
+
+
+def _held_with_one(t: list[float]) -> tuple[WorldProcess, AgentProcess]:
+    """A realtime world holding its clock for "late"; "early" spawned and driving."""
+    bus, world, _cfg = _setup(t, _EARLY_LATE)
+    early = _agent(bus, t, "early", 3.0)
+    while early._phase != "run" and t[0] < 10:
+        world.poll()
+        assert early.poll() is None
+        t[0] += 0.01
+    assert world.timeliness.started is None and world.agents["early"].status == "running"
+    return world, early
+
+
 def test_a_token_gone_while_the_world_is_starved_at_the_start_is_waited_for() -> None:
     """Before its clock runs (waiting for the agents due at the start: seconds for 1000 agents
     in hosts, on a machine at its limit) the world has no ticks to tell an overload by: its late
     polls tell it."""
     t = [0.0]
-    specs = (
-        AgentSpec("early", (3.0, 3.0), (20.0, 3.0)),
-        AgentSpec("late", (3.0, 6.0), (20.0, 6.0)),
-    )
-    bus, world, _cfg = _setup(t, specs)
-    early = _agent(bus, t, "early", 3.0)
+    world, early = _held_with_one(t)
     try:
-        while early._phase != "run" and t[0] < 10:
-            world.poll()
-            assert early.poll() is None
-            t[0] += 0.01
-        assert world.timeliness.started is None and world.agents["early"].status == "running"
         early._token.undeclare()  # on time: lost at once, as before the clock runs
         early._token = None
         world.poll()
@@ -162,18 +170,13 @@ def test_a_token_gone_while_the_world_is_starved_at_the_start_is_waited_for() ->
         early.close()
         world.close()
     t = [0.0]
-    bus, world, _cfg = _setup(t, specs)
-    early = _agent(bus, t, "early", 3.0)
+    world, early = _held_with_one(t)
     try:
-        while early._phase != "run" and t[0] < 10:
-            world.poll()
-            assert early.poll() is None
-            t[0] += 0.01
         t0 = t[0]
         while t[0] < t0 + 2.5:  # starved while holding its clock
             t[0] += 0.3
             world.poll()
-        assert world.timeliness.started is None and world.timeliness.overloaded(t[0]) is not None
+        assert world.timeliness.overloaded(t[0]) is not None
         early._token.undeclare()
         for _ in range(5):
             t[0] += 0.3
