@@ -118,6 +118,15 @@ def test_hosted_lockstep_run_equals_one_process_per_agent(tmp_path: Path, procs:
         assert len(pids) == {1: 5, 2: 3, 5: 1}[k]  # processes: one per agent, hosts of 2, one
         if k > 1:
             assert (out / "logs" / "host-1.log").is_file()
+        for log in (out / "logs").glob("*.log"):  # each agent says what its ticks cost its thread
+            for line in log.read_text().splitlines():
+                if "swarm-agent-stats {" in line:
+                    st = json.loads(line.split("swarm-agent-stats ", 1)[1])
+                    cpu = st["cpu_ms"]
+                    assert st["ticks"] > 0 and set(cpu) == {"receive", "control", "send",
+                                                            "other", "total"}  # fmt: skip
+                    assert cpu["control"] > 0 and cpu["send"] > 0 and cpu["receive"] > 0
+                    assert abs(sum(v for k, v in cpu.items() if k != "total") - cpu["total"]) < 1e-3
     assert status[0] == status[1] == status[2]
     assert (status[0]["a1"], status[0]["late"], status[0]["dies"]) == ("arrived", "arrived",
                                                                        "failed")  # fmt: skip

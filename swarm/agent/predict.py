@@ -5,6 +5,7 @@ its peers can be now (:func:`compensate_peers`)."""
 from __future__ import annotations
 
 import bisect
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,26 +28,31 @@ def predict_own(
     time ``t0`` [s] is at ``t1``, given the ``commands`` it was sent (``(time [s], velocity
     (2,))``, oldest first): its velocity moves toward the command in force with at most
     ``max_accel`` [m/s^2] (the world's actuator model), integrated with ``step`` [s]."""
-    p = np.array(position, dtype=np.float64)
-    v = np.array(velocity, dtype=np.float64)
     if not t1 > t0:
-        return p, v
+        return np.array(position, dtype=np.float64), np.array(velocity, dtype=np.float64)
+    # plain floats: a tick integrates a few steps, where numpy's per-call cost would dominate
+    px, py = float(position[0]), float(position[1])
+    vx, vy = float(velocity[0]), float(velocity[1])
     times = [c[0] for c in commands]
     t = t0
     while t < t1 - 1e-12:
         h = min(step, t1 - t)
         k = bisect.bisect_right(times, t + 1e-12) - 1
         if k >= 0:
-            dv = commands[k][1] - v
-            n = float(np.hypot(dv[0], dv[1]))
+            want = commands[k][1]
+            dvx, dvy = float(want[0]) - vx, float(want[1]) - vy
+            n = math.hypot(dvx, dvy)
             lim = max_accel * h
-            v_new = v + (dv if n <= lim else dv * (lim / n))
+            if n > lim:
+                dvx, dvy = dvx * (lim / n), dvy * (lim / n)
+            nvx, nvy = vx + dvx, vy + dvy
         else:
-            v_new = v
-        p = p + 0.5 * (v + v_new) * h
-        v = v_new
+            nvx, nvy = vx, vy
+        px += 0.5 * (vx + nvx) * h
+        py += 0.5 * (vy + nvy) * h
+        vx, vy = nvx, nvy
         t += h
-    return p, v
+    return np.array([px, py]), np.array([vx, vy])
 
 
 def compensate_peers(

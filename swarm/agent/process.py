@@ -50,7 +50,7 @@ from swarm.agent.clock import ClockOffset, Pinger
 from swarm.agent.config import AgentConfig
 from swarm.agent.near import NearView
 from swarm.agent.predict import compensate_peers, predict_own
-from swarm.agent.report import report_exit
+from swarm.agent.report import TickCpu, report_exit
 from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.transport.base import PendingQuery, Transport
@@ -85,6 +85,7 @@ class AgentProcess:
         self.ticks_answered = 0
         self.respawns = 0
         self.ages: list[float] = []  # [s] age of the state each command was computed from
+        self.cpu = TickCpu()  # its thread's CPU per part of a tick (the stats line)
         self.coverage_short = 0  # ticks whose data was older than the tiles' margin covers
         self._view: TileView | NearView | None = None  # the state, once the world told how
         self._geometry: tuple[float, tuple[float, float], float] | None = None
@@ -377,7 +378,9 @@ class AgentProcess:
         assert view is not None and self._reply is not None
         clock, wall = self._world_clock, self.wall()
         mine = view.mine
+        cpu0 = time.thread_time()
         view.receive(self.drops, now, lambda stamp: clock.observe(stamp, wall, now))
+        self.cpu.add("receive", time.thread_time() - cpu0)
         if view.mine > mine:  # states with our body: the world (ours) is there
             self._last_state_wall = now
         elif (isinstance(view, NearView) and not view.heard and self._world_up
@@ -417,8 +420,10 @@ class AgentProcess:
             if self._keeper.waiting:
                 self._send(latest.tick, (0.0, 0.0), "running", self._keeper.waiting)
                 return
+        cpu0 = time.thread_time()
         self._drive(latest, k, now)
         view.follow(float(latest.positions[k, 0]), float(latest.positions[k, 1]), latest.tick)
+        self.cpu.add("other", time.thread_time() - cpu0)  # control and send taken out below
 
     def _reach(self, neighbour_radius: float) -> float:
         """How far around itself [m] the agent must receive its peers."""
@@ -535,7 +540,9 @@ class AgentProcess:
         if age > c.stop_age:
             v = np.zeros(2)  # too old to act on: stop and wait for fresh data
         else:
+            cpu0 = time.thread_time()
             v = np.asarray(self._controller.command(me, peers, t_now), dtype=np.float64)
+            self._spent("control", time.thread_time() - cpu0)
             if v.shape != (2,) or not (math.isfinite(v[0]) and math.isfinite(v[1])):
                 v = np.zeros(2)
         # The world may hold this command for the period the safety filter assumed (the control
@@ -549,8 +556,16 @@ class AgentProcess:
         horizon = latest.time - 2.0
         while len(self._sent) > 1 and self._sent[1][0] < horizon:
             self._sent.pop(0)
+        cpu0 = time.thread_time()
         self._send(latest.tick, (float(v[0]), float(v[1])), "running", hold=hold)
+        self._spent("send", time.thread_time() - cpu0)
         self.ticks_answered += 1
+        self.cpu.ticks += 1
+
+    def _spent(self, part: str, seconds: float) -> None:
+        """``seconds`` of a tick's CPU on ``part``, taken out of the tick's ``other``."""
+        self.cpu.add(part, seconds)
+        self.cpu.add("other", -seconds)
 
     def _send(
         self, tick: int, v: tuple[float, float], status: str, reason: str = "", hold: float = 0.0

@@ -20,6 +20,10 @@ Per run (``runs`` in the JSON):
   over the ticks it was running, from its ``swarm-agent-stats`` line;
 * ``agent_cpu_pct_median`` [% of one core] and ``agent_pss_mib_median`` [MiB] per agent over the
   window (a host's CPU and PSS divided among its agents); ``world_cpu_pct``;
+* ``agent_tick_cpu_ms``: what an agent's own thread spends per answered tick in the running
+  system [ms of CPU, median over the agents], in ``total`` and in parts (``receive``,
+  ``control``, ``send``, ``other``: :class:`swarm.agent.report.TickCpu`); Zenoh's threads are
+  not in it;
 * ``startup_s``: from the world's start to its clock's start (every agent spawned and
   answered), the launcher's pacing included;
 * ``lost``: agents the world declared lost (``lost_reasons``: how many for each reason);
@@ -166,6 +170,15 @@ def _hosted(cmd: str) -> int:
     return len(ids.split(","))
 
 
+def _tick_cpu(stats: list[dict[str, Any]]) -> dict[str, float] | None:
+    """The median over the agents of their own thread's CPU per answered tick [ms], in total
+    and per part (``cpu_ms`` of their stats lines: :class:`swarm.agent.report.TickCpu`)."""
+    per = [s["cpu_ms"] for s in stats if s.get("cpu_ms")]
+    if not per:
+        return None
+    return {k: round(float(np.median([p[k] for p in per])), 3) for k in per[0]}
+
+
 def _reasons(report: dict[str, Any], status: str) -> dict[str, int]:
     """How many agents of ``status`` ended for each reason (the report's, as given)."""
     out: dict[str, int] = {}
@@ -291,6 +304,7 @@ def _measure(
         "msgs_in_per_agent_tick": msgs / expected if expected else None,
         "agent_cpu_pct_median": float(np.median(agent_cpu)) if agent_cpu else None,
         "agent_cpu_ms_per_tick": float(np.median(agent_cpu)) * 10.0 / rate if agent_cpu else None,
+        "agent_tick_cpu_ms": _tick_cpu(stats),
         "agent_pss_mib_median": float(np.median(agent_pss)) if agent_pss else None,
         "agent_pss_mib_total": float(np.sum(agent_pss)) if agent_pss else None,
         "world_cpu_pct": world_cpu,
@@ -357,7 +371,7 @@ def main(args: argparse.Namespace) -> int:
     title = "scenarios" if args.scenario else f"at {args.rate:g} Hz"
     table = Table(title=f"scale: realtime {title}, {os.cpu_count()} cores")
     cols = ("agents", "processes", "answered", "lat. p50 [ms]", "p99 [ms]", "bytes/agent/tick",
-            "msgs/agent/tick", "agent CPU [%]", "agent PSS [MiB]", "world CPU [%]",
+            "msgs/agent/tick", "agent CPU [%]", "tick CPU [ms]", "agent PSS [MiB]", "world CPU [%]",
             "total PSS [MiB]", "start-up [s]", "lost", "arrived", "contacts")  # fmt: skip
     for col in cols:
         table.add_column(col, justify="right")
@@ -369,7 +383,9 @@ def main(args: argparse.Namespace) -> int:
         table.add_row(str(r["agents"]), str(r["processes"]), f(r["ticks_answered_fraction"], 3),
                       f(r["latency_p50_ms"]), f(r["latency_p99_ms"]),
                       f(r["bytes_in_per_agent_tick"], 0), f(r["msgs_in_per_agent_tick"]),
-                      f(r["agent_cpu_pct_median"], 2), f(r["agent_pss_mib_median"]),
+                      f(r["agent_cpu_pct_median"], 2),
+                      f((r["agent_tick_cpu_ms"] or {}).get("total"), 3),
+                      f(r["agent_pss_mib_median"]),
                       f(r["world_cpu_pct"]), f(r["total_pss_mib"], 0), f(r["startup_s"]),
                       str(r["lost"]) + (f" ({r['link_flaps']} back)" if r["link_flaps"] else ""),
                       str(r["arrived"]), str(r["contacts"]))  # fmt: skip

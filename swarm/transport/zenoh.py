@@ -39,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import queue
 import threading
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -232,13 +233,44 @@ class _ZenohToken(Token):
             self._token = None
 
 
+class _Doorbell:
+    """What a pump rings when it delivered something and the main loop sleeps on, with a
+    timeout. A C-level queue holding at most one ring: waking through it costs about a third of
+    what a ``threading.Event`` does (a Python-level condition and a lock allocated per wait),
+    which one agent process pays every tick (``docs/runtime.md``, "Where a tick goes").
+
+    A ring while nobody waits is kept for the next wait (it returns at once); rings before the
+    next wait collapse into one. The owner drains its subscriptions after every wait, so a ring
+    that comes while the flag is still up (between the wake and the drain) loses nothing: its
+    item was pushed before it rang, and the drain that follows takes it."""
+
+    def __init__(self) -> None:
+        self._queue: queue.SimpleQueue[None] = queue.SimpleQueue()
+        self._rung = False
+
+    def ring(self) -> None:
+        if not self._rung:
+            self._rung = True
+            self._queue.put(None)
+
+    def wait(self, timeout: float) -> None:
+        try:
+            if timeout > 0:
+                self._queue.get(timeout=timeout)
+            else:
+                self._queue.get_nowait()
+        except queue.Empty:
+            return
+        self._rung = False
+
+
 class ZenohTransport(Transport):
     """A :class:`Transport` over one Zenoh session (see the module docstring)."""
 
     def __init__(self, config: zenoh.Config, *, ring: int = 256) -> None:
         self._session = zenoh.open(config)
         self._ring = ring
-        self._doorbell = threading.Event()
+        self._doorbell = _Doorbell()
         self._publishers: dict[tuple[str, bool], Any] = {}
         self._threads: list[threading.Thread] = []
         self._tokens: list[_ZenohToken] = []
@@ -262,7 +294,7 @@ class ZenohTransport(Transport):
                     push(convert(item))
                 except Exception:  # a conversion failure must not end the pump
                     continue
-                self._doorbell.set()
+                self._doorbell.ring()
 
         th = threading.Thread(target=run, name="zenoh-pump", daemon=True)
         th.start()
@@ -339,7 +371,6 @@ class ZenohTransport(Transport):
 
     def wait(self, timeout: float) -> None:
         self._doorbell.wait(timeout)
-        self._doorbell.clear()
 
     def close(self) -> None:
         with self._lock:
