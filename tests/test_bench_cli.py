@@ -85,3 +85,18 @@ def test_swarm_bench_runtime_on_two_agents(tmp_path: Path) -> None:
     assert r["latency_median_ms"] is not None and r["latency_median_ms"] > 0, r
     assert r["latency_count"] > 0 and r["agent_rss_mib_median"] > 0, r
     assert f"wrote {path}" in done.stdout
+
+
+def test_swarm_bench_floor_on_two_processes(tmp_path: Path) -> None:
+    path = tmp_path / "floor.json"
+    done = _swarm(
+        "bench", "floor", "--processes", "1,2", "--seconds", "1", "--json", str(path),
+        timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    runs = json.loads(path.read_text())["runs"]
+    assert [r["processes"] for r in runs] == [1, 2], runs
+    for r in runs:
+        assert r["ticks"] >= 15 and 0 < r["answered_fraction"] <= 1, r  # 20 Hz for 1 s
+        assert r["main_ms_per_tick"] >= 0 and r["cpu_ms_per_tick"] >= r["main_ms_per_tick"], r
+    assert f"wrote {path}" in done.stdout

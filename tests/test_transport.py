@@ -11,7 +11,7 @@ import pytest
 
 from swarm.transport.base import Transport, key_matches
 from swarm.transport.inproc import InProcBus
-from swarm.transport.zenoh import ZenohOptions, ZenohTransport, zenoh_config
+from swarm.transport.zenoh import ZenohOptions, ZenohTransport, _Doorbell, zenoh_config
 
 
 def test_key_matching() -> None:
@@ -196,3 +196,25 @@ def test_zenoh_subscription_close_and_matching(pair: tuple[Transport, Transport]
     server.publish("m/2", b"c")
     assert _until(lambda: late.received == 1, client)
     assert [r.payload for r in sub.drain()] == [b"a"]
+
+
+def test_the_doorbell_keeps_one_ring_and_wakes_a_waiter() -> None:
+    bell = _Doorbell()
+    for _ in range(3):
+        bell.ring()  # rings before the wait collapse into one, kept for it
+    assert bell._queue.qsize() == 1
+    bell.wait(0.0)
+    assert bell._queue.qsize() == 0 and not bell._rung
+    bell.wait(0.0)  # nothing rang: returns without blocking
+    woke = threading.Event()
+
+    def waiter() -> None:
+        bell.wait(60.0)
+        woke.set()
+
+    th = threading.Thread(target=waiter)
+    th.start()
+    bell.ring()
+    assert woke.wait(30.0), "a ring did not wake the waiter"
+    th.join(30.0)
+    assert not bell._rung  # the next ring is queued again

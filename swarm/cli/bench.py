@@ -9,7 +9,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-BENCHMARKS = ("planner", "runtime", "scenarios", "faults", "scale", "random", "pareto")
+BENCHMARKS = ("planner", "runtime", "scenarios", "faults", "scale", "floor", "random", "pareto")
 
 
 def register(subparsers: Any) -> None:

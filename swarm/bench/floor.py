@@ -1,0 +1,232 @@
+"""swarm bench floor: what N Python processes over Zenoh cost before any control, on this machine.
+
+The floor under ``swarm bench scale``'s one process per agent: for each N in --processes, N
+bare processes each open a session of the project's Zenoh transport
+(:func:`swarm.transport.zenoh.open_transport`, as an agent does), subscribe to a key of their
+own and, every tick, wake on the state the parent publishes to them (--bytes of payload, like a
+neighbourhood message), decode it (msgpack), spin --work-ms of CPU (0: no control at all) and
+publish an answer of a command's size. The parent plays the world: it publishes to every
+process at --rate Hz and counts the answers that come back before its next tick.
+
+Per N (runs in the JSON): answered_fraction, the processes' CPU over the --seconds window
+(cores, /proc) and per process tick [ms]: in total, on the main thread (Python), and on
+Zenoh's own threads; the parent's CPU. With --work-ms 0 it is what one process per agent costs
+at that rate whatever the controller: 100 processes at 20 Hz on two cores need
+``100 x 20 x (floor + tick)`` of CPU (``docs/results.md``, "Scale").
+
+Linux only (/proc). Prints a table and writes JSON (--json). Every child is ended by its pid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register", "run_floor"]
+
+_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+_ZENOH_THREADS = ("net-", "rx-", "tx-", "app-", "acc-")
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench floor``."""
+    p = subparsers.add_parser(
+        "floor",
+        help="the CPU of N bare Python processes over Zenoh at a rate: the floor under one "
+        "process per agent",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--processes", default="10,100", help="process counts, comma-separated")
+    p.add_argument("--rate", type=float, default=20.0, help="ticks per second [Hz]")
+    p.add_argument("--seconds", type=float, default=15.0, help="measurement window [s, wall]")
+    p.add_argument("--bytes", type=int, default=2000, help="payload each process receives a tick")
+    p.add_argument("--work-ms", type=float, default=0.0, help="CPU each process spins a tick [ms]")
+    p.add_argument("--json", default="runs/bench-floor.json", help="write the results here")
+    p.set_defaults(func=main)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _threads(pid: int) -> dict[str, float]:
+    """CPU [s] of each thread of ``pid`` by role: ``main``, ``zenoh`` (its runtime's
+    threads), ``other`` (Python threads: the pumps)."""
+    out = {"main": 0.0, "zenoh": 0.0, "other": 0.0}
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+            stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # a thread that ended meanwhile
+        cpu = (int(stat[11]) + int(stat[12])) / _TICK
+        role = (
+            "main" if tid == str(pid) else "zenoh" if name.startswith(_ZENOH_THREADS) else "other"
+        )
+        out[role] += cpu
+    return out
+
+
+def child(endpoint: str, prefix: str, index: int, work_ms: float) -> int:
+    """One bare process: answer every state on ``prefix/in/index`` until ``prefix/end``."""
+    import msgpack
+
+    from swarm.transport.zenoh import ZenohOptions, open_transport
+
+    parent = os.getppid()
+    t = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
+    try:
+        inbox = t.subscribe(f"{prefix}/in/{index}", 4)
+        end = t.subscribe(f"{prefix}/end", 4)
+        out = f"{prefix}/cmd/{index}"
+        t.publish(out, msgpack.packb([-1, 0.0, 0.0, "ready"]))
+        while not end.drain() and os.getppid() == parent:
+            t.wait(0.5)
+            items = inbox.drain()
+            if not items:
+                continue
+            tick, _blob = msgpack.unpackb(items[-1].payload)
+            if tick < 0:  # the parent asks again who is ready
+                t.publish(out, msgpack.packb([-1, 0.0, 0.0, "ready"]))
+                continue
+            if work_ms > 0:
+                until = time.thread_time() + work_ms / 1e3
+                while time.thread_time() < until:
+                    pass
+            t.publish(out, msgpack.packb([tick, 0.1, 0.2, "running", "", 0.05]))
+    finally:
+        t.close()
+    return 0
+
+
+def run_floor(
+    n: int, *, rate: float, seconds: float, nbytes: int, work_ms: float
+) -> dict[str, Any]:
+    """One run with ``n`` bare processes (module docstring); the result row."""
+    import msgpack
+
+    from swarm.transport.zenoh import ZenohOptions, open_transport
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    prefix = f"floor/{os.getpid()}"
+    t = open_transport(ZenohOptions(listen=(endpoint,)), "world")
+    cmds = t.subscribe(f"{prefix}/cmd/*", 100_000)
+    args = [sys.executable, "-m", "swarm.bench.floor", endpoint, prefix]
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        procs = [subprocess.Popen([*args, str(i), str(work_ms)]) for i in range(n)]
+        ready: set[int] = set()
+        deadline = time.monotonic() + 60.0 + 0.5 * n
+        while len(ready) < n:  # every child subscribed and answering (asked again each second)
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"bench floor: {n - len(ready)} of {n} processes not ready")
+            for i in set(range(n)) - ready:
+                t.publish(f"{prefix}/in/{i}", msgpack.packb([-1, b""]))
+            t.wait(1.0)
+            ready |= {int(x.key.rsplit("/", 1)[1]) for x in cmds.drain()}
+        blob = os.urandom(nbytes)
+        period = 1.0 / rate
+        answered = expected = late = ticks = 0
+        start = next_at = time.monotonic()
+        measuring = False
+        cpu0: dict[int, dict[str, float]] = {}
+        w0 = m0 = 0.0
+        warmup = 2.0
+        while True:
+            now = time.monotonic()
+            if not measuring and now - start >= warmup:
+                measuring, answered, expected, late, ticks = True, 0, 0, 0, 0
+                cpu0 = {p.pid: _threads(p.pid) for p in procs}
+                w0, m0 = time.process_time(), now
+            if measuring and now - m0 >= seconds:
+                break
+            for x in cmds.drain():
+                if msgpack.unpackb(x.payload)[0] == ticks:
+                    answered += 1
+            ticks += 1
+            expected += n
+            payload = msgpack.packb([ticks, blob])
+            for i in range(n):
+                t.publish(f"{prefix}/in/{i}", payload)
+            next_at += period
+            wait = next_at - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)  # the world's clock: the period, not a wait for a condition
+            else:
+                late += 1
+        wall = time.monotonic() - m0
+        cpu1 = {p.pid: _threads(p.pid) for p in procs}
+        parent = (time.process_time() - w0) / wall
+    finally:
+        t.publish(f"{prefix}/end", b"1")
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        t.close()
+    roles = {r: sum(cpu1[p][r] - cpu0[p][r] for p in cpu1 if p in cpu0) for r in cpu0[procs[0].pid]}
+    per_tick = 1e3 / (n * ticks) if ticks else 0.0  # [ms] per process tick, of CPU seconds
+    return {
+        "processes": n,
+        "rate_hz": rate,
+        "bytes": nbytes,
+        "work_ms": work_ms,
+        "answered_fraction": answered / expected if expected else None,
+        "parent_late_ticks": late,
+        "ticks": ticks,
+        "cores": sum(roles.values()) / wall,
+        "cpu_ms_per_tick": sum(roles.values()) * per_tick,
+        "main_ms_per_tick": roles["main"] * per_tick,
+        "zenoh_ms_per_tick": roles["zenoh"] * per_tick,
+        "other_ms_per_tick": roles["other"] * per_tick,
+        "parent_cores": parent,
+    }
+
+
+def main(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    counts = [int(x) for x in str(args.processes).split(",") if x.strip()]
+    runs = []
+    for n in counts:
+        print(f"bench floor: {n} processes ...", file=sys.stderr, flush=True)
+        runs.append(run_floor(n, rate=args.rate, seconds=args.seconds, nbytes=args.bytes,
+                              work_ms=args.work_ms))  # fmt: skip
+    table = Table(title=f"floor: bare processes over Zenoh at {args.rate:g} Hz, {args.bytes} B in, "
+                  f"{args.work_ms:g} ms of work, {os.cpu_count()} cores")  # fmt: skip
+    cols = ("processes", "answered", "cores", "CPU / tick [ms]", "main thread", "Zenoh threads",
+            "other threads", "parent [cores]")  # fmt: skip
+    for col in cols:
+        table.add_column(col, justify="right")
+    for r in runs:
+        table.add_row(str(r["processes"]), f"{r['answered_fraction']:.3f}", f"{r['cores']:.2f}",
+                      f"{r['cpu_ms_per_tick']:.3f}", f"{r['main_ms_per_tick']:.3f}",
+                      f"{r['zenoh_ms_per_tick']:.3f}", f"{r['other_ms_per_tick']:.3f}",
+                      f"{r['parent_cores']:.2f}")  # fmt: skip
+    Console(width=None if sys.stdout.isatty() else 140).print(table)
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"benchmark": "floor", "runs": runs}, indent=2) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":  # a child: python -m swarm.bench.floor ENDPOINT PREFIX INDEX WORK_MS
+    sys.exit(child(sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])))
