@@ -169,6 +169,24 @@ def port() -> int:
         return int(s.getsockname()[1])
 
 
+def stop_process(proc: subprocess.Popen[str], timeout: float, sig: int = signal.SIGTERM) -> str:
+    """Send ``sig`` to a ``swarm`` process and wait up to ``timeout`` [s] for it to end,
+    draining its pipes meanwhile (a process blocked on a full pipe would look hung); its stderr.
+    If it does not end, fail with every thread's stack (``swarm`` dumps them on SIGUSR1) and
+    what it said; the fixture ends it."""
+    os.kill(proc.pid, sig)
+    try:
+        _out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.kill(proc.pid, signal.SIGUSR1)
+        try:
+            _out, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired as exc:
+            err = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else ""
+        pytest.fail(f"pid {proc.pid} did not end {timeout:g} s after signal {sig}:\n{err}")
+    return err or ""
+
+
 def wait_for(cond: Callable[[], bool], timeout: float, what: str) -> None:
     """Poll ``cond`` until true; fail the test after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout

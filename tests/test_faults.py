@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import OPEN_MAP, ROOT, Procs, wait_for
+from conftest import OPEN_MAP, ROOT, Procs, stop_process, wait_for
 
 from swarm.transport.zenoh import ZenohOptions, ZenohTransport, open_transport
 from swarm.wire import keys
@@ -108,8 +108,8 @@ def _moving(lst: Listener, agent: str, start: tuple[float, float], by: float = 0
 
 
 def _stop_world(world: subprocess.Popen[str]) -> None:
-    os.kill(world.pid, signal.SIGTERM)
-    assert world.wait(TIMEOUT) == 0, world.stderr.read() if world.stderr else ""
+    err = stop_process(world, TIMEOUT)
+    assert world.returncode == 0, err
 
 
 def _all_gone(procs: Procs) -> None:

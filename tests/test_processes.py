@@ -12,7 +12,7 @@ import socket
 from pathlib import Path
 from typing import Any
 
-from conftest import OPEN_MAP, THREE, Procs, wait_for, write_scenario
+from conftest import OPEN_MAP, THREE, Procs, stop_process, wait_for, write_scenario
 
 TIMEOUT = 120
 
@@ -126,3 +126,22 @@ def test_bad_scenario_exits_2(tmp_path: Path, procs: Procs) -> None:
     missing = procs.swarm("run", str(tmp_path / "nope.toml"), "--no-progress")
     assert missing.wait(TIMEOUT) == 2
     wait_for(lambda: not (tmp_path / "x").exists(), 1, "no run folder for a bad scenario")
+
+
+def test_sigusr1_prints_every_threads_stack_and_the_process_goes_on(
+    procs: Procs, port: int
+) -> None:
+    world = procs.swarm("world", "--map", str(OPEN_MAP), "--resolution", "0.1",
+                        "--listen", f"tcp/127.0.0.1:{port}", "--clock", "realtime")  # fmt: skip
+
+    def listening() -> bool:
+        with socket.socket() as s:
+            return s.connect_ex(("127.0.0.1", port)) == 0
+
+    wait_for(listening, TIMEOUT, "the world to listen")
+    os.kill(world.pid, signal.SIGUSR1)  # what an operator does to a process that seems hung
+    wait_for(lambda: world.poll() is None and listening(), 5.0, "the world to go on")
+    err = stop_process(world, TIMEOUT)
+    assert world.returncode == 0, err
+    assert "Current thread 0x" in err and "(most recent call first)" in err, err
+    assert err.count("Thread 0x") >= 1, err  # the pumps and Zenoh's Python threads too

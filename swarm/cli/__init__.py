@@ -12,7 +12,9 @@ arrive.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from importlib import import_module
@@ -88,6 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # One BLAS thread per process: a swarm is many small processes on few cores, and OpenBLAS
     # starting a thread pool per core in each costs every agent ~0.1 s of CPU at import.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if hasattr(signal, "SIGUSR1"):  # a process that hangs: `kill -USR1 PID` prints every
+        faulthandler.register(signal.SIGUSR1, all_threads=True)  # thread's stack on stderr
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
