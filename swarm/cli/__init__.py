@@ -12,6 +12,7 @@ arrive.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import faulthandler
 import os
 import signal
@@ -86,12 +87,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stacks_on_sigusr1() -> None:
+    """A process that seems hung says where it is: ``kill -USR1 PID`` prints the stack of each
+    of its Python threads on its stderr, and it goes on."""
+    if not hasattr(signal, "SIGUSR1"):
+        return
+    # a stderr without a file descriptor (main() called in-process, captured): no dump
+    with contextlib.suppress(OSError, ValueError):
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # One BLAS thread per process: a swarm is many small processes on few cores, and OpenBLAS
     # starting a thread pool per core in each costs every agent ~0.1 s of CPU at import.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    if hasattr(signal, "SIGUSR1"):  # a process that hangs: `kill -USR1 PID` prints every
-        faulthandler.register(signal.SIGUSR1, all_threads=True)  # thread's stack on stderr
+    _stacks_on_sigusr1()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
