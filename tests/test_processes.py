@@ -143,5 +143,6 @@ def test_sigusr1_prints_every_threads_stack_and_the_process_goes_on(
     wait_for(lambda: world.poll() is None and listening(), 5.0, "the world to go on")
     err = stop_process(world, TIMEOUT)
     assert world.returncode == 0, err
-    assert "Current thread 0x" in err and "(most recent call first)" in err, err
-    assert err.count("Thread 0x") >= 1, err  # the pumps and Zenoh's Python threads too
+    assert "(most recent call first)" in err, err
+    assert 'world/serve.py", line' in err, err  # the main loop, where it waits
+    assert 'swarm/transport/zenoh.py", line' in err, err  # and the pumps
