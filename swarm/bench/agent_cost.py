@@ -19,8 +19,6 @@
 from __future__ import annotations
 
 import os
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -33,12 +31,6 @@ __all__ = ["startup_cost", "tick_cost"]
 
 ROOT = Path(__file__).resolve().parents[2]
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _cpu_s(pid: int) -> float:
@@ -57,11 +49,12 @@ def _memory(pid: int) -> dict[str, float]:
 def startup_cost(agents: int = 4, timeout: float = 60.0) -> dict[str, Any]:
     """Median CPU [s] to the first command, PSS, private and RSS [MiB] then, over ``agents``
     agent processes started one after the other (plus one uncounted first one)."""
+    from swarm.runtime.launcher import end_processes, free_port
     from swarm.transport.zenoh import ZenohOptions, open_transport
     from swarm.wire import keys
     from swarm.wire import messages as m
 
-    ep, ep2 = f"tcp/127.0.0.1:{_port()}", f"tcp/127.0.0.1:{_port()}"
+    ep, ep2 = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
     name = f"cost-{os.getpid()}"
     py = [sys.executable, "-m", "swarm"]
     world = subprocess.Popen(
@@ -105,15 +98,7 @@ def startup_cost(agents: int = 4, timeout: float = 60.0) -> dict[str, Any]:
                 rows.append((cpu, wall, mem.get("Pss", 0.0), private, mem.get("Rss", 0.0)))
     finally:
         transport.close()
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        end_processes(list(reversed(procs)), 10.0)
     a = np.array(rows)
     med = np.median(a, axis=0)
     return {

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -33,6 +32,7 @@ __all__ = ["register", "run_floor"]
 
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 _ZENOH_THREADS = ("net-", "rx-", "tx-", "app-", "acc-")
+_WARMUP = 2.0  # [s] of ticks before the window
 
 
 def register(subparsers: Any) -> None:
@@ -53,20 +53,17 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=main)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+_ROLES = ("main", "zenoh", "other")
 
 
-def _threads(pid: int) -> dict[str, float]:
-    """CPU [s] of each thread of ``pid`` by role: ``main``, ``zenoh`` (its runtime's
-    threads), ``other`` (Python threads: the pumps)."""
-    out = {"main": 0.0, "zenoh": 0.0, "other": 0.0}
+def _threads(pid: int) -> dict[str, float] | None:
+    """CPU [s] of the threads of ``pid`` by role: ``main``, ``zenoh`` (its runtime's
+    threads), ``other`` (Python threads: the pumps); ``None`` once it is gone."""
+    out = dict.fromkeys(_ROLES, 0.0)
     try:
         tids = os.listdir(f"/proc/{pid}/task")
     except OSError:
-        return out
+        return None
     for tid in tids:
         try:
             name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
@@ -119,9 +116,10 @@ def run_floor(
     """One run with ``n`` bare processes (module docstring); the result row."""
     import msgpack
 
+    from swarm.runtime.launcher import end_processes, free_port
     from swarm.transport.zenoh import ZenohOptions, open_transport
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     prefix = f"floor/{os.getpid()}"
     t = open_transport(ZenohOptions(listen=(endpoint,)), "world")
     cmds = t.subscribe(f"{prefix}/cmd/*", 100_000)
@@ -140,26 +138,25 @@ def run_floor(
             ready |= {int(x.key.rsplit("/", 1)[1]) for x in cmds.drain()}
         blob = os.urandom(nbytes)
         period = 1.0 / rate
-        answered = expected = late = ticks = 0
+        answered = expected = late = ticks = tick = 0
         start = next_at = time.monotonic()
-        measuring = False
-        cpu0: dict[int, dict[str, float]] = {}
+        cpu0: dict[int, dict[str, float] | None] = {}
         w0 = m0 = 0.0
-        warmup = 2.0
         while True:
             now = time.monotonic()
-            if not measuring and now - start >= warmup:
-                measuring, answered, expected, late, ticks = True, 0, 0, 0, 0
+            if not cpu0 and now - start >= _WARMUP:  # the window starts: counts from here
+                answered = expected = late = ticks = 0
                 cpu0 = {p.pid: _threads(p.pid) for p in procs}
                 w0, m0 = time.process_time(), now
-            if measuring and now - m0 >= seconds:
+            if cpu0 and now - m0 >= seconds:
                 break
-            for x in cmds.drain():
-                if msgpack.unpackb(x.payload)[0] == ticks:
+            for x in cmds.drain():  # the answers that came before the next tick
+                if msgpack.unpackb(x.payload)[0] == tick and cpu0:
                     answered += 1
+            tick += 1
             ticks += 1
             expected += n
-            payload = msgpack.packb([ticks, blob])
+            payload = msgpack.packb([tick, blob])
             for i in range(n):
                 t.publish(f"{prefix}/in/{i}", payload)
             next_at += period
@@ -172,15 +169,15 @@ def run_floor(
         cpu1 = {p.pid: _threads(p.pid) for p in procs}
         parent = (time.process_time() - w0) / wall
     finally:
-        t.publish(f"{prefix}/end", b"1")
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        t.publish(f"{prefix}/end", b"1")  # they end on it; by their pids if they do not
+        end_processes(procs, 10.0, terminate=False)
         t.close()
-    roles = {r: sum(cpu1[p][r] - cpu0[p][r] for p in cpu1 if p in cpu0) for r in cpu0[procs[0].pid]}
+    both: list[tuple[dict[str, float], dict[str, float]]] = []
+    for pid, after in cpu1.items():
+        before = cpu0.get(pid)
+        if before is not None and after is not None:  # a process that died early: left out
+            both.append((before, after))
+    roles = {r: sum(a[r] - b[r] for b, a in both) for r in _ROLES}
     per_tick = 1e3 / (n * ticks) if ticks else 0.0  # [ms] per process tick, of CPU seconds
     return {
         "processes": n,

@@ -31,9 +31,11 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from swarm.results.report import load_report
 from swarm.runtime.lifeline import parent_death_hook
@@ -43,7 +45,7 @@ from swarm.scenario.spec import AgentSpec, Scenario
 from swarm.wire import keys
 from swarm.wire import messages as m
 
-__all__ = ["Children", "LaunchOptions", "free_port", "launch"]
+__all__ = ["Children", "LaunchOptions", "end_processes", "free_port", "launch"]
 
 log = logging.getLogger(__name__)
 
@@ -120,20 +122,30 @@ class Children:
 
     def end_all(self, grace: float = 3.0) -> None:
         """SIGTERM every child still running, SIGKILL those left after ``grace`` [s]."""
-        alive = [p for p in self.procs.values() if p.poll() is None]
-        for p in alive:
-            with contextlib.suppress(ProcessLookupError):
-                p.terminate()
-        deadline = time.monotonic() + grace
-        for p in alive:
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        end_processes(self.procs.values(), grace)
         for fh in self._logs:
             fh.close()  # type: ignore[attr-defined]
         self._logs.clear()
+
+
+def end_processes(
+    procs: Iterable[subprocess.Popen[Any]], grace: float, *, terminate: bool = True
+) -> None:
+    """End ``procs`` by their pids: SIGTERM each one still running, in order (unless
+    ``terminate`` is off: they were asked to end another way), wait up to ``grace`` [s] in all,
+    SIGKILL those left."""
+    alive = [p for p in procs if p.poll() is None]
+    if terminate:
+        for p in alive:
+            with contextlib.suppress(ProcessLookupError):
+                p.terminate()
+    deadline = time.monotonic() + grace
+    for p in alive:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def _python() -> list[str]:
