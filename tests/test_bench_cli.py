@@ -100,3 +100,9 @@ def test_swarm_bench_floor_on_two_processes(tmp_path: Path) -> None:
         assert r["ticks"] >= 15 and 0 < r["answered_fraction"] <= 1, r  # 20 Hz for 1 s
         assert r["main_ms_per_tick"] >= 0 and r["cpu_ms_per_tick"] >= r["main_ms_per_tick"], r
     assert f"wrote {path}" in done.stdout
+
+
+def test_swarm_bench_floor_refuses_counts_it_cannot_run() -> None:
+    for bad, said in (("0", "need process counts >= 1"), ("x", "not a list of integers")):
+        done = _swarm("bench", "floor", "--processes", bad, timeout=60)
+        assert done.returncode == 2 and "--processes" in done.stderr and said in done.stderr, done

@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from swarm.core.errors import InputError
+
 __all__ = ["register", "run_floor"]
 
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
@@ -142,16 +144,17 @@ def run_floor(
         start = next_at = time.monotonic()
         cpu0: dict[int, dict[str, float] | None] = {}
         w0 = m0 = 0.0
+        window = False
         while True:
             now = time.monotonic()
-            if not cpu0 and now - start >= _WARMUP:  # the window starts: counts from here
-                answered = expected = late = ticks = 0
+            if not window and now - start >= _WARMUP:  # the window starts: counts from here
+                window, answered, expected, late, ticks = True, 0, 0, 0, 0
                 cpu0 = {p.pid: _threads(p.pid) for p in procs}
                 w0, m0 = time.process_time(), now
-            if cpu0 and now - m0 >= seconds:
+            if window and now - m0 >= seconds:
                 break
             for x in cmds.drain():  # the answers that came before the next tick
-                if msgpack.unpackb(x.payload)[0] == tick and cpu0:
+                if msgpack.unpackb(x.payload)[0] == tick and window:
                     answered += 1
             tick += 1
             ticks += 1
@@ -200,7 +203,16 @@ def main(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    counts = [int(x) for x in str(args.processes).split(",") if x.strip()]
+    try:
+        counts = [int(x) for x in str(args.processes).split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"not a list of integers: {args.processes!r}", field="--processes",
+                         fix="e.g. --processes 10,100") from None  # fmt: skip
+    if not counts or min(counts) < 1:
+        raise InputError("need process counts >= 1", field="--processes")
+    if not (args.rate > 0 and args.seconds > 0 and args.bytes >= 0 and args.work_ms >= 0):
+        raise InputError("need --rate, --seconds > 0 and --bytes, --work-ms >= 0",
+                         field="--rate/--seconds/--bytes/--work-ms")  # fmt: skip
     runs = []
     for n in counts:
         print(f"bench floor: {n} processes ...", file=sys.stderr, flush=True)
