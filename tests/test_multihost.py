@@ -28,7 +28,7 @@ import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import pytest
@@ -64,6 +64,7 @@ from swarm.transport.zenoh import ZenohOptions, open_transport
 t = open_transport(ZenohOptions(mode="client", connect=(sys.argv[1],)), "agent")
 ev = t.subscribe(keys.events_key(sys.argv[2]), capacity=1024)
 st = t.subscribe(keys.state_key(sys.argv[2]), capacity=4)
+print(json.dumps({"t": time.monotonic(), "kind": "ready", "agent": ""}), flush=True)
 last = 0.0
 try:
     while True:
@@ -124,6 +125,7 @@ class Lab:
         self.tag = f"ds{uuid.uuid4().hex[:6]}"
         self.spaces: list[str] = []
         self.procs: list[subprocess.Popen[str]] = []
+        self.logs: dict[int, list[str]] = {}
 
     def ns(self, host: str) -> str:
         return f"{self.tag}-{host}"
@@ -151,8 +153,17 @@ class Lab:
             _run("ip", "-n", space, "addr", "add", f"{self.ip(host)}/24", "dev", "eth0")
             _run("ip", "-n", space, "link", "set", "eth0", "up")
 
-    def start(self, host: str, argv: list[str], env: dict[str, str]) -> subprocess.Popen[str]:
-        """Run ``argv`` (``swarm ...`` or ``python -m ...``) inside ``host``'s namespace."""
+    def start(
+        self,
+        host: str,
+        argv: list[str],
+        env: dict[str, str],
+        lines: list[dict[str, Any]] | None = None,
+    ) -> subprocess.Popen[str]:
+        """Run ``argv`` (``swarm ...`` or ``python -m ...``) inside ``host``'s namespace.
+
+        Its pipes are read all along (a full pipe would stop the process mid-run): stderr and
+        other output into :meth:`err`, JSON lines on stdout into ``lines`` when given."""
         if argv[0] == "swarm":
             argv = [PYTHON, "-m", "swarm", *argv[1:]]
         elif argv[0] == "python":
@@ -164,7 +175,14 @@ class Lab:
             env=full_env, start_new_session=True,
         )  # fmt: skip
         self.procs.append(proc)
+        log = self.logs.setdefault(proc.pid, [])
+        threading.Thread(target=_drain, args=(proc.stderr, log), daemon=True).start()
+        threading.Thread(target=_drain, args=(proc.stdout, log, lines), daemon=True).start()
         return proc
+
+    def err(self, proc: subprocess.Popen[str]) -> str:
+        """What ``proc`` printed so far that is not a JSON line (its log, mostly)."""
+        return "".join(list(self.logs.get(proc.pid, []))[-200:])
 
     def cut(self, host: str) -> None:
         """Drop every packet into and out of ``host`` (nft, inside its namespace)."""
@@ -213,8 +231,14 @@ def lab() -> Iterator[Lab]:
     assert _host_network() == before, "the host's own network configuration changed"
 
 
-def _err(p: subprocess.Popen[str]) -> str:
-    return p.stderr.read() if p.stderr else ""
+def _drain(pipe: IO[str] | None, log: list[str], lines: list[dict[str, Any]] | None = None) -> None:
+    if pipe is None:
+        return
+    for line in pipe:
+        if lines is not None and line.startswith("{"):
+            lines.append(json.loads(line))
+        else:
+            log.append(line)
 
 
 def _end_world(world: subprocess.Popen[str]) -> None:
@@ -223,11 +247,16 @@ def _end_world(world: subprocess.Popen[str]) -> None:
         world.wait(30)
 
 
-def _lines(proc: subprocess.Popen[str], out: list[dict[str, Any]]) -> None:
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        if line.startswith("{"):
-            out.append(json.loads(line))
+def _watch(lab: Lab, router_ep: str, name: str) -> list[dict[str, Any]]:
+    """Start the watcher on its own host and wait until it subscribed: what it prints (events
+    and a few states) goes into the list returned. Started before the world and the agents so
+    that it sees every event from the first."""
+    seen: list[dict[str, Any]] = []
+    watch = lab.start("watch", ["python", "-c", WATCH, router_ep, name], {}, lines=seen)
+    wait_for(lambda: any(e["kind"] == "ready" for e in list(seen)) or watch.poll() is not None,
+             TIMEOUT, "the watcher subscribed")  # fmt: skip
+    assert watch.poll() is None, lab.err(watch)
+    return seen
 
 
 def test_router_world_agents_on_separate_hosts(tmp_path: Path, lab: Lab) -> None:
@@ -249,6 +278,7 @@ def test_router_world_agents_on_separate_hosts(tmp_path: Path, lab: Lab) -> None
     out = tmp_path / "run"
     name = env_of("world")["SWARM_NAME"]
     lab.start("router", service_argv(services["router"]), {})
+    seen = _watch(lab, router_ep, name)
     world = lab.start("world", argv_of("world", **{"--scenario": str(scenario),
                                                   "--out": str(out)}), env_of("world"))  # fmt: skip
     agents = {}
@@ -256,9 +286,6 @@ def test_router_world_agents_on_separate_hosts(tmp_path: Path, lab: Lab) -> None
         # Pinned slots (compose uses auto) so that the test knows which agent it cuts off.
         argv = argv_of("agent", **{"--scenario": str(scenario), "--slot": aid})
         agents[aid] = lab.start(host, argv, env_of("agent"))
-    seen: list[dict[str, Any]] = []
-    watch = lab.start("watch", ["python", "-c", WATCH, router_ep, name], {})
-    threading.Thread(target=_lines, args=(watch, seen), daemon=True).start()
 
     def spawned(aid: str) -> bool:
         return any(e["kind"] == "spawned" and e["agent"] == aid for e in list(seen))
@@ -288,12 +315,10 @@ def test_router_world_agents_on_separate_hosts(tmp_path: Path, lab: Lab) -> None
         states = [e for e in seen if e["kind"] == "state"][-2:]
         _end_world(world)
         pytest.fail(f"no lost event for a2 within 30 s of the cut; events {kinds}; "
-                    f"last states {states}; world stderr: {_err(world)}")  # fmt: skip
+                    f"last states {states}; world stderr: {lab.err(world)}")  # fmt: skip
     detect = event["t"] - cut_at
-    assert agents["a1"].wait(TIMEOUT) == 0, (
-        agents["a1"].stderr.read() if agents["a1"].stderr else ""
-    )
-    assert world.wait(TIMEOUT) == 0, world.stderr.read() if world.stderr else ""
+    assert agents["a1"].wait(TIMEOUT) == 0, lab.err(agents["a1"])
+    assert world.wait(TIMEOUT) == 0, lab.err(world)
     rep = json.loads((out / "report.json").read_text())
     status = {a["id"]: a["status"] for a in rep["agents"]}
     assert status == {"a1": "arrived", "a2": "lost"}, status
@@ -324,18 +349,17 @@ def test_swarm_edit_from_another_host_makes_remote_agents_replan(tmp_path: Path,
     scenario.write_text(DOORS.format(root=ROOT))
     out = tmp_path / "run"
     lab.start("router", ["swarm", "router", "--listen", "tcp/0.0.0.0:7447"], {})
+    seen = _watch(lab, router_ep, "edits")
     world = lab.start("world", ["swarm", "world", "--scenario", str(scenario), "--name", "edits",
                                 "--out", str(out), *client], {})  # fmt: skip
     agent_argv = ["swarm", "agent", "--scenario", str(scenario), "--name", "edits", *client]
     agents = [lab.start("agent1", [*agent_argv, "--slot", aid], {}) for aid in ("a1", "a2", "a3")]
-    seen: list[dict[str, Any]] = []
-    watch = lab.start("watch", ["python", "-c", WATCH, router_ep, "edits"], {})
-    threading.Thread(target=_lines, args=(watch, seen), daemon=True).start()
     wait_for(
-        lambda: sum(e["kind"] == "spawned" for e in list(seen)) == 3,
+        lambda: sum(e["kind"] == "spawned" for e in list(seen)) == 3 or world.poll() is not None,
         TIMEOUT,
         "three agents spawned on the agent host",
     )
+    assert world.poll() is None, lab.err(world)
 
     def edit(*args: str) -> subprocess.CompletedProcess[str]:
         return subprocess.run(["ip", "netns", "exec", lab.ns("watch"), PYTHON, "-m", "swarm",
@@ -349,7 +373,7 @@ def test_swarm_edit_from_another_host_makes_remote_agents_replan(tmp_path: Path,
     malformed = edit("--add", "1,2,3")
     assert malformed.returncode == 2 and "X0,Y0,X1,Y1" in malformed.stderr, malformed.stderr
     for p in agents:
-        assert p.wait(TIMEOUT) == 0, _err(p)
+        assert p.wait(TIMEOUT) == 0, lab.err(p)
     _end_world(world)
     rep = json.loads((out / "report.json").read_text())
     assert {a["status"] for a in rep["agents"]} == {"arrived"}, rep["agents"]
@@ -357,5 +381,5 @@ def test_swarm_edit_from_another_host_makes_remote_agents_replan(tmp_path: Path,
     assert rep["collisions"] == {"agent_agent": 0, "agent_obstacle": 0, "agent_mover": 0}
     assert rep["extra"]["map_version"] == 1
     for aid, path in rep["extra"]["planned_paths"].items():
-        p = np.array(path)
-        assert not np.any((p[:, 1] > 1.9) & (p[:, 1] < 3.3) & (abs(p[:, 0] - 8.3) < 0.5)), aid
+        pts = np.array(path)
+        assert not np.any((pts[:, 1] > 1.9) & (pts[:, 1] < 3.3) & (abs(pts[:, 0] - 8.3) < 0.5)), aid
