@@ -141,6 +141,7 @@ def test_client_config_waits_for_its_router_up_to_the_give_up_time() -> None:
     assert _get(conf, "scouting/multicast/enabled") is False
     assert _get(conf, "scouting/gossip/enabled") is False
     assert _get(conf, "transport/link/tx/lease") == LEASE_MS
+    assert _get(conf, "transport/shared_memory/enabled") is False
 
 
 def test_role_defaults() -> None:
@@ -157,6 +158,7 @@ def test_role_defaults() -> None:
 def test_config_file_is_the_base(tmp_path: Path) -> None:
     conf = zenoh_config(ZenohOptions(config_file=str(ROOT / "config" / "client.json5")), "agent")
     assert _get(conf, "mode") == "client"
+    assert _get(conf, "transport/shared_memory/enabled") is False
     assert _get(conf, "connect/endpoints") == ["tcp/router:7447"]
     over = ZenohOptions(config_file=str(ROOT / "config" / "client.json5"),
                         connect=("tcp/10.0.0.1:7447",))  # fmt: skip

@@ -123,8 +123,9 @@ def _mode(options: ZenohOptions, role: Role, conf: zenoh.Config | None) -> str:
 def zenoh_config(options: ZenohOptions, role: Role) -> zenoh.Config:
     """A Zenoh configuration for ``role`` from ``options`` (see the module docstring).
 
-    Without a config file: multicast and gossip scouting off, lease :data:`LEASE_MS`, default
-    endpoints per role and mode. A config file is the base; options given override it."""
+    Without a config file: multicast and gossip scouting off, lease :data:`LEASE_MS`, Zenoh's
+    shared-memory transport off (nothing uses it), default endpoints per role and mode. A
+    config file is the base; options given override it."""
     if options.config_file:
         try:
             conf = zenoh.Config.from_file(options.config_file)
@@ -136,6 +137,10 @@ def zenoh_config(options: ZenohOptions, role: Role) -> zenoh.Config:
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("scouting/gossip/enabled", "false")
         conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+        # Nothing here allocates shared-memory buffers; with the transport on, every session
+        # runs its watchdog and negotiates it with each peer: 0.035 ms of Zenoh's threads per
+        # process and tick among 100 processes (docs/runtime.md, "Transport").
+        conf.insert_json5("transport/shared_memory/enabled", "false")
         mode = _mode(options, role, None)
     conf.insert_json5("mode", json.dumps(mode))
     listen = list(options.listen)
