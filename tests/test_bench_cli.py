@@ -97,9 +97,29 @@ def test_swarm_bench_floor_on_two_processes(tmp_path: Path) -> None:
     runs = json.loads(path.read_text())["runs"]
     assert [r["processes"] for r in runs] == [1, 2], runs
     for r in runs:
-        assert r["ticks"] >= 15 and 0 < r["answered_fraction"] <= 1, r  # 20 Hz for 1 s
+        # What the bench measures is not asserted (a starved machine answers late): its shape is.
+        assert r["ticks"] > 0 and 0 <= r["answered_fraction"] <= 1, r
         assert r["main_ms_per_tick"] >= 0 and r["cpu_ms_per_tick"] >= r["main_ms_per_tick"], r
     assert f"wrote {path}" in done.stdout
+    assert all(r["agent_tick"] is False for r in runs), runs
+
+
+def test_swarm_bench_floor_runs_a_real_agent_tick_in_each_process(tmp_path: Path) -> None:
+    """--agent-tick: each process drives one agent (10 neighbours, in-process bus) a tick and
+    says what that tick cost it; the spin of --work-ms is what it says it is."""
+    ticked, spun = tmp_path / "tick.json", tmp_path / "spin.json"
+    done = _swarm("bench", "floor", "--processes", "1", "--seconds", "1", "--agent-tick",
+                  "--json", str(ticked), timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    (r,) = json.loads(ticked.read_text())["runs"]
+    assert r["agent_tick"] is True and 0 <= r["answered_fraction"] <= 1, r
+    assert r["work_cpu_ms_median"] > 0.05, r  # an agent's tick (0.3 ms back to back)
+    assert "one agent tick of work" in done.stdout
+    done = _swarm("bench", "floor", "--processes", "1", "--seconds", "1", "--work-ms", "2",
+                  "--json", str(spun), timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    (r,) = json.loads(spun.read_text())["runs"]
+    assert 2.0 <= r["work_cpu_ms_median"] < 2.5, r  # thread CPU: a preemption does not count
 
 
 def test_swarm_bench_floor_refuses_counts_it_cannot_run() -> None:

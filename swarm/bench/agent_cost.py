@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["startup_cost", "tick_cost"]
+__all__ = ["TickDriver", "startup_cost", "tick_cost"]
 
 ROOT = Path(__file__).resolve().parents[2]
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
@@ -118,58 +118,82 @@ def _backend() -> str:
     return backend()
 
 
+class TickDriver:
+    """One :class:`~swarm.agent.process.AgentProcess` over the in-memory bus, spawned on the
+    open 40 m map and fed the world's state messages of a crowd with ``neighbours`` peers
+    within its radius (of 50 bodies), realtime; :meth:`drive` publishes tick ``k`` and runs
+    the agent's poll that answers it (module docstring)."""
+
+    def __init__(self, neighbours: int = 10, rate: float = 20.0, near_size: float = 4.0) -> None:
+        from swarm.agent.process import AgentConfig, AgentProcess
+        from swarm.core.grid import OccupancyGrid
+        from swarm.transport.inproc import InProcBus
+        from swarm.wire import keys
+        from swarm.wire import messages as m
+        from world.broadcast import StateBroadcast
+
+        self._m = m
+        self.rate = rate
+        bus = InProcBus()
+        world = bus.endpoint()
+        spawn = world.serve(keys.spawn_key("w"))
+        maps = world.serve(keys.map_key("w"))
+        self._cmds = world.subscribe(keys.cmd_wildcard("w"), capacity=16)
+        grid = OccupancyGrid(np.zeros((400, 400), dtype=bool), resolution=0.1, source="open 40 m")
+        self.agent = AgentProcess(
+            AgentConfig("a0", (20.0, 20.0), (38.0, 38.0), world="w"), bus.endpoint()
+        )
+        rng = np.random.default_rng(0)
+        ang = rng.uniform(0, 2 * np.pi, neighbours)
+        dist = rng.uniform(1.0, 3.8, neighbours)
+        near = np.c_[20 + dist * np.cos(ang), 20 + dist * np.sin(ang)]
+        far = rng.uniform(0.5, 39.5, (40, 2))
+        far = far[np.hypot(far[:, 0] - 20, far[:, 1] - 20) > 7.0]  # beyond the radius and margin
+        self._pos = np.vstack([[20.0, 20.0], near, far])
+        n = len(self._pos)
+        self._ids = tuple(f"a{i}" for i in range(n))
+        self._vel = rng.uniform(-0.3, 0.3, (n, 2))
+        self._flags = np.full(n, m.FLAG_ACTIVE, dtype=np.uint8)
+        reply = m.SpawnReply(
+            "a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0,
+            near_size=near_size,
+        )  # fmt: skip
+        self._states = StateBroadcast(world, "w", (0.0, 0.0), 8.0, near_size)
+        for _ in range(100):
+            self.agent.poll()
+            for q in spawn.drain():
+                q.reply(m.encode(reply))
+            for q in maps.drain():
+                q.reply(m.encode(m.MapData.from_grid(grid)))
+            if self.agent._phase == "run":
+                break
+
+    def drive(self, k: int) -> float:
+        """Publish tick ``k`` and run the poll that answers it; its CPU [s] (this thread's: the
+        bus has no threads of its own)."""
+        m = self._m
+        n = len(self._pos)
+        st = m.State(k, k / self.rate, self._ids, self._pos, self._vel, np.full(n, 0.3),
+                     self._flags, stamp=time.time())  # fmt: skip
+        self._states.publish(st)
+        c0 = time.thread_time()
+        self.agent.poll()
+        spent = time.thread_time() - c0
+        self._cmds.drain()
+        return spent
+
+    def close(self) -> None:
+        self.agent.close()
+
+
 def tick_cost(
     neighbours: int = 10, ticks: int = 300, rate: float = 20.0, near_size: float = 4.0
 ) -> dict[str, Any]:
     """Median CPU [ms] per driven tick of one agent with ``neighbours`` peers in reach (module
     docstring), hot and cold; the world's neighbourhood messages with ``near_size`` > 0 (the
     default world's), its tiles only with 0."""
-    from swarm.agent.process import AgentConfig, AgentProcess
-    from swarm.core.grid import OccupancyGrid
-    from swarm.transport.inproc import InProcBus
-    from swarm.wire import keys
-    from swarm.wire import messages as m
-    from world.broadcast import StateBroadcast
-
-    bus = InProcBus()
-    world = bus.endpoint()
-    spawn = world.serve(keys.spawn_key("w"))
-    maps = world.serve(keys.map_key("w"))
-    cmds = world.subscribe(keys.cmd_wildcard("w"), capacity=16)
-    grid = OccupancyGrid(np.zeros((400, 400), dtype=bool), resolution=0.1, source="open 40 m")
-    agent = AgentProcess(AgentConfig("a0", (20.0, 20.0), (38.0, 38.0), world="w"), bus.endpoint())
-    rng = np.random.default_rng(0)
-    ang = rng.uniform(0, 2 * np.pi, neighbours)
-    dist = rng.uniform(1.0, 3.8, neighbours)
-    near = np.c_[20 + dist * np.cos(ang), 20 + dist * np.sin(ang)]
-    far = rng.uniform(0.5, 39.5, (40, 2))
-    far = far[np.hypot(far[:, 0] - 20, far[:, 1] - 20) > 7.0]  # beyond the radius and margin
-    pos = np.vstack([[20.0, 20.0], near, far])
-    n = len(pos)
-    ids = tuple(f"a{i}" for i in range(n))
-    vel = rng.uniform(-0.3, 0.3, (n, 2))
-    flags = np.full(n, m.FLAG_ACTIVE, dtype=np.uint8)
-    reply = m.SpawnReply(
-        "a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0, near_size=near_size
-    )
-    states = StateBroadcast(world, "w", (0.0, 0.0), 8.0, near_size)
-    for _ in range(100):
-        agent.poll()
-        for q in spawn.drain():
-            q.reply(m.encode(reply))
-        for q in maps.drain():
-            q.reply(m.encode(m.MapData.from_grid(grid)))
-        if agent._phase == "run":
-            break
-
-    def drive(k: int) -> float:
-        st = m.State(k, k / rate, ids, pos, vel, np.full(n, 0.3), flags, stamp=time.time())
-        states.publish(st)
-        c0 = time.process_time()
-        agent.poll()
-        spent = time.process_time() - c0
-        cmds.drain()
-        return spent
+    driver = TickDriver(neighbours, rate, near_size)
+    agent, drive = driver.agent, driver.drive
 
     hot = [drive(k) for k in range(1, ticks + 1)]
     cold = []

@@ -4,15 +4,19 @@ The floor under ``swarm bench scale``'s one process per agent: for each N in --p
 bare processes each open a session of the project's Zenoh transport
 (:func:`swarm.transport.zenoh.open_transport`, as an agent does), subscribe to a key of their
 own and, every tick, wake on the state the parent publishes to them (--bytes of payload, like a
-neighbourhood message), decode it (msgpack), spin --work-ms of CPU (0: no control at all) and
-publish an answer of a command's size. The parent plays the world: it publishes to every
-process at --rate Hz and counts the answers that come back before its next tick.
+neighbourhood message), decode it (msgpack), spin --work-ms of CPU (0: no control at all) or,
+with --agent-tick, run one real agent tick (an agent with 10 neighbours on an in-process bus,
+:class:`swarm.bench.agent_cost.TickDriver`), and publish an answer of a command's size. The
+parent plays the world: it publishes to every process at --rate Hz and counts the answers that
+come back before its next tick.
 
 Per N (runs in the JSON): answered_fraction, the processes' CPU over the --seconds window
 (cores, /proc) and per process tick [ms]: in total, on the main thread (Python), and on
-Zenoh's own threads; the parent's CPU. With --work-ms 0 it is what one process per agent costs
-at that rate whatever the controller: 100 processes at 20 Hz on two cores need
-``100 x 20 x (floor + tick)`` of CPU (``docs/results.md``, "Scale").
+Zenoh's own threads; the parent's CPU; the median CPU of one tick's work as it ran there
+(``work_cpu_ms_median``; with --agent-tick, against ``swarm bench scale``'s one-agent "hot"
+figure, what the running system does to the same Python). With --work-ms 0 it is what one
+process per agent costs at that rate whatever the controller: 100 processes at 20 Hz on two
+cores need ``100 x 20 x (floor + tick)`` of CPU (``docs/results.md``, "Scale").
 
 Linux only (/proc). Prints a table and writes JSON (--json). Every child is ended by its pid.
 """
@@ -22,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -51,6 +56,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seconds", type=float, default=15.0, help="measurement window [s, wall]")
     p.add_argument("--bytes", type=int, default=2000, help="payload each process receives a tick")
     p.add_argument("--work-ms", type=float, default=0.0, help="CPU each process spins a tick [ms]")
+    p.add_argument("--agent-tick", action="store_true",
+                   help="each process runs one real agent tick a tick (not a spin)")  # fmt: skip
     p.add_argument("--json", default="runs/bench-floor.json", help="write the results here")
     p.set_defaults(func=main)
 
@@ -80,13 +87,21 @@ def _threads(pid: int) -> dict[str, float] | None:
     return out
 
 
-def child(endpoint: str, prefix: str, index: int, work_ms: float) -> int:
-    """One bare process: answer every state on ``prefix/in/index`` until ``prefix/end``."""
+def child(endpoint: str, prefix: str, index: int, work_ms: float, agent_tick: bool = False) -> int:
+    """One bare process: answer every state on ``prefix/in/index`` until ``prefix/end``; the
+    answer carries the CPU [s] of this tick's work."""
     import msgpack
 
     from swarm.transport.zenoh import ZenohOptions, open_transport
 
     parent = os.getppid()
+    driver = None
+    if agent_tick:
+        from swarm.bench.agent_cost import TickDriver
+
+        driver = TickDriver()
+        for k in range(1, 51):  # its first ticks (warm-up) are not what a tick costs
+            driver.drive(k)
     t = open_transport(ZenohOptions(connect=(endpoint,)), "agent")
     try:
         inbox = t.subscribe(f"{prefix}/in/{index}", 4)
@@ -102,18 +117,24 @@ def child(endpoint: str, prefix: str, index: int, work_ms: float) -> int:
             if tick < 0:  # the parent asks again who is ready
                 t.publish(out, msgpack.packb([-1, 0.0, 0.0, "ready"]))
                 continue
-            if work_ms > 0:
-                until = time.thread_time() + work_ms / 1e3
+            c0 = time.thread_time()
+            if driver is not None:
+                driver.drive(100 + tick)
+            elif work_ms > 0:
+                until = c0 + work_ms / 1e3
                 while time.thread_time() < until:
                     pass
-            t.publish(out, msgpack.packb([tick, 0.1, 0.2, "running", "", 0.05]))
+            spent = time.thread_time() - c0
+            t.publish(out, msgpack.packb([tick, 0.1, 0.2, "running", "", spent]))
     finally:
         t.close()
+        if driver is not None:
+            driver.close()
     return 0
 
 
 def run_floor(
-    n: int, *, rate: float, seconds: float, nbytes: int, work_ms: float
+    n: int, *, rate: float, seconds: float, nbytes: int, work_ms: float, agent_tick: bool = False
 ) -> dict[str, Any]:
     """One run with ``n`` bare processes (module docstring); the result row."""
     import msgpack
@@ -128,7 +149,8 @@ def run_floor(
     args = [sys.executable, "-m", "swarm.bench.floor", endpoint, prefix]
     procs: list[subprocess.Popen[bytes]] = []
     try:
-        procs = [subprocess.Popen([*args, str(i), str(work_ms)]) for i in range(n)]
+        tail = [str(work_ms), "tick" if agent_tick else "spin"]
+        procs = [subprocess.Popen([*args, str(i), *tail]) for i in range(n)]
         ready: set[int] = set()
         deadline = time.monotonic() + 60.0 + 0.5 * n
         while len(ready) < n:  # every child subscribed and answering (asked again each second)
@@ -141,6 +163,7 @@ def run_floor(
         blob = os.urandom(nbytes)
         period = 1.0 / rate
         answered = expected = late = ticks = tick = 0
+        work: list[float] = []
         start = next_at = time.monotonic()
         cpu0: dict[int, dict[str, float] | None] = {}
         w0 = m0 = 0.0
@@ -149,13 +172,17 @@ def run_floor(
             now = time.monotonic()
             if not window and now - start >= _WARMUP:  # the window starts: counts from here
                 window, answered, expected, late, ticks = True, 0, 0, 0, 0
+                work.clear()
                 cpu0 = {p.pid: _threads(p.pid) for p in procs}
                 w0, m0 = time.process_time(), now
             if window and now - m0 >= seconds:
                 break
             for x in cmds.drain():  # the answers that came before the next tick
-                if msgpack.unpackb(x.payload)[0] == tick and window:
+                answer = msgpack.unpackb(x.payload)
+                if answer[0] == tick and window:
                     answered += 1
+                if answer[0] >= 0 and window:
+                    work.append(float(answer[5]))
             tick += 1
             ticks += 1
             expected += n
@@ -187,6 +214,8 @@ def run_floor(
         "rate_hz": rate,
         "bytes": nbytes,
         "work_ms": work_ms,
+        "agent_tick": agent_tick,
+        "work_cpu_ms_median": float(statistics.median(work)) * 1e3 if work else None,
         "answered_fraction": answered / expected if expected else None,
         "parent_late_ticks": late,
         "ticks": ticks,
@@ -217,17 +246,19 @@ def main(args: argparse.Namespace) -> int:
     for n in counts:
         print(f"bench floor: {n} processes ...", file=sys.stderr, flush=True)
         runs.append(run_floor(n, rate=args.rate, seconds=args.seconds, nbytes=args.bytes,
-                              work_ms=args.work_ms))  # fmt: skip
+                              work_ms=args.work_ms, agent_tick=args.agent_tick))  # fmt: skip
+    what = "one agent tick" if args.agent_tick else f"{args.work_ms:g} ms"
     table = Table(title=f"floor: bare processes over Zenoh at {args.rate:g} Hz, {args.bytes} B in, "
-                  f"{args.work_ms:g} ms of work, {os.cpu_count()} cores")  # fmt: skip
+                  f"{what} of work, {os.cpu_count()} cores")  # fmt: skip
     cols = ("processes", "answered", "cores", "CPU / tick [ms]", "main thread", "Zenoh threads",
-            "other threads", "parent [cores]")  # fmt: skip
+            "other threads", "work / tick [ms]", "parent [cores]")  # fmt: skip
     for col in cols:
         table.add_column(col, justify="right")
     for r in runs:
         table.add_row(str(r["processes"]), f"{r['answered_fraction']:.3f}", f"{r['cores']:.2f}",
                       f"{r['cpu_ms_per_tick']:.3f}", f"{r['main_ms_per_tick']:.3f}",
                       f"{r['zenoh_ms_per_tick']:.3f}", f"{r['other_ms_per_tick']:.3f}",
+                      "-" if r["work_cpu_ms_median"] is None else f"{r['work_cpu_ms_median']:.3f}",
                       f"{r['parent_cores']:.2f}")  # fmt: skip
     Console(width=None if sys.stdout.isatty() else 140).print(table)
     path = Path(args.json)
@@ -237,5 +268,6 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-if __name__ == "__main__":  # a child: python -m swarm.bench.floor ENDPOINT PREFIX INDEX WORK_MS
-    sys.exit(child(sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])))
+if __name__ == "__main__":  # a child: python -m swarm.bench.floor ENDPOINT PREFIX INDEX WORK KIND
+    sys.exit(child(sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4]),
+                   sys.argv[5] == "tick"))  # fmt: skip
