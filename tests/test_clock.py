@@ -126,8 +126,8 @@ def test_head_on_with_skewed_clocks_and_delay_arrives_without_contact(
             env={"FAKETIME_DONT_FAKE_MONOTONIC": "1"},
         )  # fmt: skip
     for slot, p in agents.items():
-        err = p.stderr.read() if p.stderr else ""
-        assert p.wait(TIMEOUT) == 0, (slot, err)
+        _, err = p.communicate(timeout=TIMEOUT)  # drains both pipes while it waits
+        assert p.returncode == 0, (slot, err)
         # The ages were measured (the compensation ran) and were far below the 2 s or 60 s
         # that the local wall clock says: each agent prints their median at the end.
         ages = re.search(r"data age median (\d+) ms", err)

@@ -54,14 +54,16 @@ def test_a_world_killed_by_sigkill_leaves_its_record_up_to_the_last_second(
     run = procs.swarm("run", str(sc), "--out", str(out), "--no-progress")
     csv = out / "trajectories.csv"
     seen: list[tuple[float, float]] = []  # (wall, newest simulated time on disk)
+    checked: list[tuple[float, float]] = []  # (wall, simulated time of the report checkpoint)
 
     def far_enough() -> bool:  # every agent has driven for 4 s (the checkpoint says when)
         seen.append((time.monotonic(), _csv_time(csv)))
         try:
-            spawns = [a["spawn_time"] for a in json.loads((out / "report.json").read_text())
-                      ["agents"]]  # fmt: skip
+            checkpoint = json.loads((out / "report.json").read_text())
+            spawns = [a["spawn_time"] for a in checkpoint["agents"]]
         except (OSError, ValueError, KeyError):
             return False
+        checked.append((time.monotonic(), float(checkpoint.get("sim_time") or 0.0)))
         return len(spawns) == 6 and None not in spawns and seen[-1][1] >= max(spawns) + 4.0
 
     wait_for(far_enough, 180, "every agent driving for 4 s, on disk")
@@ -72,8 +74,6 @@ def test_a_world_killed_by_sigkill_leaves_its_record_up_to_the_last_second(
     _, err = run.communicate(timeout=60)
     assert run.returncode == 1, err
     assert "killed by SIGKILL" in err and "marked incomplete" in err
-    # everything the world had on disk a second and a half before the kill is there
-    before = max(t for w, t in seen if w <= killed_at - 1.5)
     rep = json.loads((out / "report.json").read_text())
     assert rep["complete"] is False
     assert rep["incomplete_reason"] == "the world process was killed by SIGKILL"
@@ -88,9 +88,13 @@ def test_a_world_killed_by_sigkill_leaves_its_record_up_to_the_last_second(
     assert _csv_time(csv) >= seen[-1][1]
     got = read_mcap(out / "run.mcap")  # rewritten complete: any MCAP tool opens it
     assert got.schemas["/world/bodies"] == "foxglove.SceneUpdate"
-    assert got.end >= before
+    # The MCAP is flushed just before each checkpoint (once a second, as the world polls: a
+    # starved world polls late), so it holds at least what the checkpoint 1.5 s before the
+    # kill said; the CSV is written every tick.
+    flushed = max((t for w, t in checked if w <= killed_at - 1.5), default=0.0)
+    assert got.end >= flushed
     for a in rep["agents"]:  # one message per agent per simulated second, up to then
-        want = set(range(math.ceil(a["spawn_time"]), int(before)))
+        want = set(range(math.ceil(a["spawn_time"]), int(flushed)))
         assert got.per_agent_second[a["id"]] >= want, a["id"]
     for name in ("replay.html", "trajectories.png", "logs/world.log"):
         assert (out / name).is_file(), name

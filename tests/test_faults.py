@@ -163,7 +163,9 @@ def test_killed_agent_is_lost_within_a_second(
     tmp_path: Path, procs: Procs, endpoint: str, listener_factory: Any
 ) -> None:
     out = tmp_path / "kill"
-    world = _world(procs, endpoint, "kill", out)
+    # No grace while the world itself is starved (tests/test_overload.py checks the grace): on a
+    # loaded CI machine it would hold the lost event for 10 s, which is not what is measured.
+    world = _world(procs, endpoint, "kill", out, "--overload-grace", "0")
     lst = listener_factory(endpoint, "kill")
     others, victim = _start_three(procs, endpoint, "kill")
     wait_for(lambda: _moving(lst, "v", VICTIM[0]), TIMEOUT, "the victim to move")
@@ -182,7 +184,7 @@ def test_frozen_agent_is_lost_within_the_lease_and_exits_3_when_resumed(
     tmp_path: Path, procs: Procs, endpoint: str, listener_factory: Any
 ) -> None:
     out = tmp_path / "freeze"
-    world = _world(procs, endpoint, "freeze", out)
+    world = _world(procs, endpoint, "freeze", out, "--overload-grace", "0")  # as in the kill test
     lst = listener_factory(endpoint, "freeze")
     others, victim = _start_three(procs, endpoint, "freeze")
     wait_for(lambda: _moving(lst, "v", VICTIM[0]), TIMEOUT, "the victim to move")

@@ -335,6 +335,7 @@ mode = "realtime"
 [[groups]]
 kind = "line"
 count = 3
+max_speed = 0.5  # door A is 7 m away: 14 s for `swarm edit` to start and close it, under load
 starts = [[1.5, 1.5], [1.5, 4.5]]
 goals = [[13.5, 1.5], [13.5, 4.5]]
 """

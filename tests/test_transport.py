@@ -116,12 +116,16 @@ def test_zenoh_wait_returns_early_when_a_sample_arrives(
         assert time.monotonic() < deadline, "no sample on loopback within 10 s"
         client.publish("t/early", b"0")
         server.wait(0.05)
-    time.sleep(0.2)  # let the warm-up's stragglers arrive; then forget them
-    server.wait(0.0)
-    sub.drain()
-    t0 = time.monotonic()
-    server.wait(0.3)  # nothing is sent: it waits (about) its timeout
-    assert time.monotonic() - t0 >= 0.25, "wait returned at once with nothing arrived"
+    took = 0.0
+    for _ in range(5):  # a straggler of the warm-up rings once more: forget it, wait again
+        server.wait(0.0)
+        sub.drain()
+        t0 = time.monotonic()
+        server.wait(0.3)  # nothing is sent: it waits (about) its timeout
+        took = time.monotonic() - t0
+        if took >= 0.25:
+            break
+    assert took >= 0.25, "wait returned at once with nothing arrived, five times"
     waiting = threading.Event()
     stop = threading.Event()
 

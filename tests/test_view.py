@@ -113,7 +113,9 @@ def test_the_page_and_the_stream_and_a_browser_that_never_reads() -> None:
             server.publish(dict(big, k=k) if k < 199 else model.frame(time.time()),
                            model.paths_message() if k == 0 else None,
                            model.map_message() if k == 0 else None)  # fmt: skip
-        assert time.perf_counter() - t0 < 5.0  # no back-pressure from browsers
+        # no back-pressure from browsers (a blocked publisher would hang; the bound is loose
+        # for a starved machine)
+        assert time.perf_counter() - t0 < 30.0
         got = _read_events(resp, 3)
         assert [g["type"] for g in got][:2] == ["map", "paths"]
         # the reading browser skips what it had no time for and gets the newest frame

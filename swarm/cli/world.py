@@ -59,6 +59,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--rate", type=float, default=20.0, help="broadcast rate with --map [Hz]")
     p.add_argument("--dt", type=float, default=0.01, help="physics step with --map [s]")
     p.add_argument(
+        "--overload-grace",
+        type=float,
+        default=None,
+        metavar="S",
+        help="a token that goes while this world is itself starved for CPU: wait S s for it to "
+        "come back before the agent is declared lost (10; 0: at once, as a world with CPU to "
+        "spare would)",
+    )
+    p.add_argument(
         "--max-agents",
         type=int,
         default=1000,
@@ -109,6 +118,11 @@ def main(args: argparse.Namespace) -> int:
     import dataclasses
 
     config = dataclasses.replace(config, max_agents=args.max_agents)
+    if args.overload_grace is not None:
+        if not args.overload_grace >= 0:
+            raise InputError(f"must be >= 0 [s], got {args.overload_grace}",
+                             field="--overload-grace")  # fmt: skip
+        config = dataclasses.replace(config, overload_grace=args.overload_grace)
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: object) -> None:

@@ -2,7 +2,8 @@
 # the test's own scenario, mounted from FAULTS_DIR, and the world writes its run folder there.
 services:
   world:
-    command: ["world", "--scenario", "/scenario/faults.toml", "--out", "/runs/faults"]
+    command: ["world", "--scenario", "/scenario/faults.toml", "--out", "/runs/faults",
+              "--overload-grace", "0"]  # detection times are measured: no grace
     volumes:
       - ${FAULTS_DIR:?}:/scenario:ro
       - ${FAULTS_DIR:?}/runs:/runs
