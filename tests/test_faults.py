@@ -336,3 +336,11 @@ def test_silent_agent_is_braked_then_lost_and_told_so_when_it_resumes() -> None:
     finally:
         agent.close()
         world.close()
+
+
+def test_a_negative_overload_grace_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    from swarm.cli import main
+
+    assert main(["world", "--map", str(OPEN_MAP), "--overload-grace", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--overload-grace" in err and "must be >= 0" in err, err
