@@ -126,3 +126,22 @@ def test_swarm_bench_floor_refuses_counts_it_cannot_run() -> None:
     for bad, said in (("0", "need process counts >= 1"), ("x", "not a list of integers")):
         done = _swarm("bench", "floor", "--processes", bad, timeout=60)
         assert done.returncode == 2 and "--processes" in done.stderr and said in done.stderr, done
+
+
+def test_tick_driver_answers_every_tick_after_it_resends_the_worlds_messages() -> None:
+    """The bench's agent keeps answering once the world's messages are resent rather than
+    built (after the first ticks), one neighbourhood message a tick, with its 10 peers."""
+    from swarm.bench.agent_cost import _BUILT_TICKS, TickDriver
+
+    driver = TickDriver(neighbours=10)
+    try:
+        for k in range(1, 3 * _BUILT_TICKS + 1):
+            assert driver.drive(k) > 0
+            assert driver.agent._last_tick == k  # this tick was driven, not an older one
+        assert driver.agent.ticks_answered == 3 * _BUILT_TICKS
+        held = driver.agent._view.held if driver.agent._view is not None else None
+        assert held is not None and held.tick == 3 * _BUILT_TICKS
+        msgs, _ = driver.agent.traffic()
+        assert msgs <= 3 * _BUILT_TICKS + 2  # one message a tick (a hand-over may add one)
+    finally:
+        driver.close()

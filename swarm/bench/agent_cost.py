@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -118,6 +119,24 @@ def _backend() -> str:
     return backend()
 
 
+_BUILT_TICKS = 5  # ticks the world's messages are built for before they are resent
+
+
+class _Recorder:
+    """The world's endpoint, keeping what is published through it (``sent``)."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.sent: list[tuple[str, bytes]] = []
+
+    def publish(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
+        self.sent.append((key, payload))
+        self.inner.publish(key, payload, droppable=droppable)
+
+    def has_subscribers(self, key: str) -> bool:
+        return bool(self.inner.has_subscribers(key))
+
+
 class TickDriver:
     """One :class:`~swarm.agent.process.AgentProcess` over the in-memory bus, spawned on the
     open 40 m map and fed the world's state messages of a crowd with ``neighbours`` peers
@@ -158,7 +177,11 @@ class TickDriver:
             "a0", True, mode="realtime", controller="dipole-flow", tile_size=8.0,
             near_size=near_size,
         )  # fmt: skip
-        self._states = StateBroadcast(world, "w", (0.0, 0.0), 8.0, near_size)
+        self._world = world
+        self._recorder = _Recorder(world)
+        self._states = StateBroadcast(self._recorder, "w", (0.0, 0.0), 8.0, near_size)  # type: ignore[arg-type]
+        self._frames: list[tuple[str, Any]] = []  # what the world sends a tick, decoded
+        self._built = 0
         for _ in range(100):
             self.agent.poll()
             for q in spawn.drain():
@@ -168,14 +191,30 @@ class TickDriver:
             if self.agent._phase == "run":
                 break
 
-    def drive(self, k: int) -> float:
-        """Publish tick ``k`` and run the poll that answers it; its CPU [s] (this thread's: the
-        bus has no threads of its own)."""
+    def publish(self, k: int) -> None:
+        """Send what the world sends for tick ``k``. The world's encoding (0.8 ms a tick) is done
+        for the first ticks only, while the agent settles on its keys; later ticks resend those
+        messages with the tick, time and stamp of ``k`` (the bodies do not move), so that a
+        process that drives the agent spends its CPU on the agent's side only."""
         m = self._m
-        n = len(self._pos)
-        st = m.State(k, k / self.rate, self._ids, self._pos, self._vel, np.full(n, 0.3),
-                     self._flags, stamp=time.time())  # fmt: skip
-        self._states.publish(st)
+        stamp = time.time()
+        if self._built < _BUILT_TICKS:
+            n = len(self._pos)
+            st = m.State(k, k / self.rate, self._ids, self._pos, self._vel, np.full(n, 0.3),
+                         self._flags, stamp=stamp)  # fmt: skip
+            self._recorder.sent.clear()
+            self._states.publish(st)
+            self._frames = [(key, m.decode(data)) for key, data in self._recorder.sent]
+            self._built += 1
+            return
+        for key, msg in self._frames:
+            again = dataclasses.replace(msg, tick=k, time=k / self.rate, stamp=stamp)
+            self._world.publish(key, m.encode(again), droppable=True)
+
+    def drive(self, k: int) -> float:
+        """Publish tick ``k`` (:meth:`publish`) and run the poll that answers it; the poll's CPU
+        [s] (this thread's: the bus has no threads of its own)."""
+        self.publish(k)
         c0 = time.thread_time()
         self.agent.poll()
         spent = time.thread_time() - c0

@@ -118,13 +118,13 @@ def child(endpoint: str, prefix: str, index: int, work_ms: float, agent_tick: bo
                 t.publish(out, msgpack.packb([-1, 0.0, 0.0, "ready"]))
                 continue
             c0 = time.thread_time()
-            if driver is not None:
-                driver.drive(100 + tick)
-            elif work_ms > 0:
+            if driver is not None:  # the agent's poll (the world's resent messages apart)
+                spent = driver.drive(100 + tick)
+            else:
                 until = c0 + work_ms / 1e3
                 while time.thread_time() < until:
                     pass
-            spent = time.thread_time() - c0
+                spent = time.thread_time() - c0
             t.publish(out, msgpack.packb([tick, 0.1, 0.2, "running", "", spent]))
     finally:
         t.close()
