@@ -90,15 +90,14 @@ def test_swarm_bench_runtime_on_two_agents(tmp_path: Path) -> None:
 def test_swarm_bench_floor_on_two_processes(tmp_path: Path) -> None:
     path = tmp_path / "floor.json"
     done = _swarm(
-        "bench", "floor", "--processes", "1,2", "--seconds", "1", "--json", str(path),
-        timeout=300,
+        "bench", "floor", "--processes", "1,2", "--rate", "4", "--seconds", "2",
+        "--json", str(path), timeout=300,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     runs = json.loads(path.read_text())["runs"]
     assert [r["processes"] for r in runs] == [1, 2], runs
-    for r in runs:
-        # What the bench measures is not asserted (a starved machine answers late): its shape is.
-        assert r["ticks"] > 0 and 0 <= r["answered_fraction"] <= 1, r
+    for r in runs:  # 250 ms to answer a tick: even a loaded machine answers most in time
+        assert r["ticks"] >= 4 and 0.5 <= r["answered_fraction"] <= 1, r
         assert r["main_ms_per_tick"] >= 0 and r["cpu_ms_per_tick"] >= r["main_ms_per_tick"], r
     assert f"wrote {path}" in done.stdout
     assert all(r["agent_tick"] is False for r in runs), runs
@@ -108,18 +107,21 @@ def test_swarm_bench_floor_runs_a_real_agent_tick_in_each_process(tmp_path: Path
     """--agent-tick: each process drives one agent (10 neighbours, in-process bus) a tick and
     says what that tick cost it; the spin of --work-ms is what it says it is."""
     ticked, spun = tmp_path / "tick.json", tmp_path / "spin.json"
-    done = _swarm("bench", "floor", "--processes", "1", "--seconds", "1", "--agent-tick",
-                  "--json", str(ticked), timeout=300)  # fmt: skip
+    slow = ("--processes", "1", "--rate", "4", "--seconds", "2")  # 250 ms to answer a tick
+    done = _swarm("bench", "floor", *slow, "--agent-tick", "--json", str(ticked), timeout=300)
     assert done.returncode == 0, done.stderr
     (r,) = json.loads(ticked.read_text())["runs"]
-    assert r["agent_tick"] is True and 0 <= r["answered_fraction"] <= 1, r
-    assert r["work_cpu_ms_median"] > 0.05, r  # an agent's tick (0.3 ms back to back)
+    assert r["agent_tick"] is True and 0.5 <= r["answered_fraction"] <= 1, r
+    assert r["work_cpu_ms_median"] is not None and r["work_cpu_ms_median"] > 0.05, r
     assert "one agent tick of work" in done.stdout
-    done = _swarm("bench", "floor", "--processes", "1", "--seconds", "1", "--work-ms", "2",
-                  "--json", str(spun), timeout=300)  # fmt: skip
+    done = _swarm("bench", "floor", *slow, "--work-ms", "2", "--json", str(spun), timeout=300)
     assert done.returncode == 0, done.stderr
     (r,) = json.loads(spun.read_text())["runs"]
+    assert r["agent_tick"] is False and r["work_cpu_ms_median"] is not None, r
     assert 2.0 <= r["work_cpu_ms_median"] < 2.5, r  # thread CPU: a preemption does not count
+    both = _swarm("bench", "floor", "--processes", "1", "--agent-tick", "--work-ms", "1",
+                  timeout=60)  # fmt: skip
+    assert both.returncode == 2 and "--work-ms" in both.stderr, both
 
 
 def test_swarm_bench_floor_refuses_counts_it_cannot_run() -> None:

@@ -89,10 +89,15 @@ def test_a_world_killed_by_sigkill_leaves_its_record_up_to_the_last_second(
     got = read_mcap(out / "run.mcap")  # rewritten complete: any MCAP tool opens it
     assert got.schemas["/world/bodies"] == "foxglove.SceneUpdate"
     # The MCAP is flushed just before each checkpoint (once a second, as the world polls: a
-    # starved world polls late), so it holds at least what the checkpoint 1.5 s before the
-    # kill said; the CSV is written every tick.
-    flushed = max((t for w, t in checked if w <= killed_at - 1.5), default=0.0)
-    assert got.end >= flushed
+    # starved world polls late), so it holds what the checkpoint 1.5 s before the kill said
+    # (less its bodies' 10 Hz step), and that checkpoint is not far behind the CSV then (it is
+    # written every tick): checkpoints keep coming while the world runs.
+    before = max(t for w, t in seen if w <= killed_at - 1.5)
+    early = [t for w, t in checked if w <= killed_at - 1.5]
+    assert early, "no checkpoint read 1.5 s before the kill"
+    flushed = max(early)
+    assert flushed >= before - 3.0, (flushed, before)
+    assert got.end >= flushed - 0.1 - 1e-9, (got.end, flushed)
     for a in rep["agents"]:  # one message per agent per simulated second, up to then
         want = set(range(math.ceil(a["spawn_time"]), int(flushed)))
         assert got.per_agent_second[a["id"]] >= want, a["id"]

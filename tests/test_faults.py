@@ -338,9 +338,19 @@ def test_silent_agent_is_braked_then_lost_and_told_so_when_it_resumes() -> None:
         world.close()
 
 
-def test_a_negative_overload_grace_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
-    from swarm.cli import main
+def test_overload_grace_reaches_the_world_and_bad_values_are_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from swarm.cli import build_parser, main
+    from swarm.cli.world import world_config
 
-    assert main(["world", "--map", str(OPEN_MAP), "--overload-grace", "-1"]) == 2
-    err = capsys.readouterr().err
-    assert "--overload-grace" in err and "must be >= 0" in err, err
+    scenario = ROOT / "scenarios" / "circle8.toml"
+    for source in (["--map", str(OPEN_MAP)], ["--scenario", str(scenario)]):
+        config, _ = world_config(build_parser().parse_args(["world", *source]))
+        assert config.overload_grace == 10.0  # the default
+        args = build_parser().parse_args(["world", *source, "--overload-grace", "3"])
+        assert world_config(args)[0].overload_grace == 3.0, source
+    for bad in ("-1", "nan", "inf"):
+        assert main(["world", "--map", str(OPEN_MAP), "--overload-grace", bad]) == 2, bad
+        err = capsys.readouterr().err
+        assert "--overload-grace" in err and "finite number >= 0" in err, err

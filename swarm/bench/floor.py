@@ -242,6 +242,8 @@ def main(args: argparse.Namespace) -> int:
     if not (args.rate > 0 and args.seconds > 0 and args.bytes >= 0 and args.work_ms >= 0):
         raise InputError("need --rate, --seconds > 0 and --bytes, --work-ms >= 0",
                          field="--rate/--seconds/--bytes/--work-ms")  # fmt: skip
+    if args.agent_tick and args.work_ms > 0:
+        raise InputError("--agent-tick is the work: no --work-ms with it", field="--work-ms")
     runs = []
     for n in counts:
         print(f"bench floor: {n} processes ...", file=sys.stderr, flush=True)

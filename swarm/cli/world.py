@@ -63,9 +63,9 @@ def register(subparsers: Any) -> None:
         type=float,
         default=None,
         metavar="S",
-        help="a token that goes while this world is itself starved for CPU: wait S s for it to "
-        "come back before the agent is declared lost (10; 0: at once, as a world with CPU to "
-        "spare would)",
+        help="realtime: a token that goes while this world is itself starved for CPU waits S s "
+        "for it to come back before the agent is declared lost (10; 0: at once, as a world "
+        "with CPU to spare would)",
     )
     p.add_argument(
         "--max-agents",
@@ -79,11 +79,13 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=main)
 
 
-def main(args: argparse.Namespace) -> int:
-    """Serve the world of ``args`` until it ends or a signal stops it."""
-    from swarm.cli.options import describe_session, zenoh_options
-    from swarm.transport.zenoh import open_transport
-    from world.process import WorldConfig, WorldProcess, serve
+def world_config(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The :class:`world.process.WorldConfig` that ``args`` ask for and the scenario it comes
+    from (``None`` with ``--map``); bad input raises InputError."""
+    import dataclasses
+    import math
+
+    from world.process import WorldConfig
 
     scenario = None
     if args.scenario:
@@ -115,14 +117,22 @@ def main(args: argparse.Namespace) -> int:
         )
     if args.max_agents < 0:
         raise InputError(f"must be >= 0, got {args.max_agents}", field="--max-agents")
-    import dataclasses
-
     config = dataclasses.replace(config, max_agents=args.max_agents)
     if args.overload_grace is not None:
-        if not args.overload_grace >= 0:
-            raise InputError(f"must be >= 0 [s], got {args.overload_grace}",
+        if not (math.isfinite(args.overload_grace) and args.overload_grace >= 0):
+            raise InputError(f"must be a finite number >= 0 [s], got {args.overload_grace}",
                              field="--overload-grace")  # fmt: skip
         config = dataclasses.replace(config, overload_grace=args.overload_grace)
+    return config, scenario
+
+
+def main(args: argparse.Namespace) -> int:
+    """Serve the world of ``args`` until it ends or a signal stops it."""
+    from swarm.cli.options import describe_session, zenoh_options
+    from swarm.transport.zenoh import open_transport
+    from world.process import WorldProcess, serve
+
+    config, scenario = world_config(args)
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: object) -> None:
