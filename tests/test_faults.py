@@ -163,7 +163,9 @@ def test_killed_agent_is_lost_within_a_second(
     tmp_path: Path, procs: Procs, endpoint: str, listener_factory: Any
 ) -> None:
     out = tmp_path / "kill"
-    world = _world(procs, endpoint, "kill", out)
+    # No grace while the world itself is starved (tests/test_overload.py checks the grace): on a
+    # loaded CI machine it would hold the lost event for 10 s, which is not what is measured.
+    world = _world(procs, endpoint, "kill", out, "--overload-grace", "0")
     lst = listener_factory(endpoint, "kill")
     others, victim = _start_three(procs, endpoint, "kill")
     wait_for(lambda: _moving(lst, "v", VICTIM[0]), TIMEOUT, "the victim to move")
@@ -182,7 +184,7 @@ def test_frozen_agent_is_lost_within_the_lease_and_exits_3_when_resumed(
     tmp_path: Path, procs: Procs, endpoint: str, listener_factory: Any
 ) -> None:
     out = tmp_path / "freeze"
-    world = _world(procs, endpoint, "freeze", out)
+    world = _world(procs, endpoint, "freeze", out, "--overload-grace", "0")  # as in the kill test
     lst = listener_factory(endpoint, "freeze")
     others, victim = _start_three(procs, endpoint, "freeze")
     wait_for(lambda: _moving(lst, "v", VICTIM[0]), TIMEOUT, "the victim to move")
@@ -334,3 +336,21 @@ def test_silent_agent_is_braked_then_lost_and_told_so_when_it_resumes() -> None:
     finally:
         agent.close()
         world.close()
+
+
+def test_overload_grace_reaches_the_world_and_bad_values_are_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from swarm.cli import build_parser, main
+    from swarm.cli.world import world_config
+
+    scenario = ROOT / "scenarios" / "circle8.toml"
+    for source in (["--map", str(OPEN_MAP)], ["--scenario", str(scenario)]):
+        config, _ = world_config(build_parser().parse_args(["world", *source]))
+        assert config.overload_grace == 10.0  # the default
+        args = build_parser().parse_args(["world", *source, "--overload-grace", "3"])
+        assert world_config(args)[0].overload_grace == 3.0, source
+    for bad in ("-1", "nan", "inf"):
+        assert main(["world", "--map", str(OPEN_MAP), "--overload-grace", bad]) == 2, bad
+        err = capsys.readouterr().err
+        assert "--overload-grace" in err and "finite number >= 0" in err, err
