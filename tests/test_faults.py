@@ -339,7 +339,7 @@ def test_silent_agent_is_braked_then_lost_and_told_so_when_it_resumes() -> None:
 
 
 def test_overload_grace_reaches_the_world_and_bad_values_are_refused(
-    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from swarm.cli import build_parser, main
     from swarm.cli.world import world_config
@@ -350,6 +350,13 @@ def test_overload_grace_reaches_the_world_and_bad_values_are_refused(
         assert config.overload_grace == 10.0  # the default
         args = build_parser().parse_args(["world", *source, "--overload-grace", "3"])
         assert world_config(args)[0].overload_grace == 3.0, source
+    graced = tmp_path / "graced.toml"  # the scenario's [world] overload_grace; the option wins
+    text = scenario.read_text().replace('"../maps/', f'"{ROOT}/maps/')
+    graced.write_text(text.replace("[world]", "[world]\noverload_grace = 2.0", 1))
+    args = build_parser().parse_args(["world", "--scenario", str(graced)])
+    assert world_config(args)[0].overload_grace == 2.0
+    args = build_parser().parse_args(["world", "--scenario", str(graced), "--overload-grace", "0"])
+    assert world_config(args)[0].overload_grace == 0.0
     for bad in ("-1", "nan", "inf"):
         assert main(["world", "--map", str(OPEN_MAP), "--overload-grace", bad]) == 2, bad
         err = capsys.readouterr().err

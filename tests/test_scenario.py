@@ -129,6 +129,7 @@ rate = 10
 time_limit = 30
 mode = "realtime"
 realtime_factor = 2.0
+overload_grace = 4.5
 [controller]
 name = "dipole-flow"
 k1 = 2
@@ -150,7 +151,7 @@ fail_at = 3.5
     scenario = load_scenario(_scenario(tmp_path, body, header=header))
     assert scenario.name == "all"
     assert scenario.world.dt == 0.02 and scenario.world.mode == "realtime"
-    assert scenario.world.realtime_factor == 2.0
+    assert scenario.world.realtime_factor == 2.0 and scenario.world.overload_grace == 4.5
     assert scenario.controller.name == "dipole-flow"
     assert scenario.controller.params == {"k1": 2.0, "pass_on_right": False}
     assert scenario.network.delay_ms == 20 and scenario.network.loss == 0.1
@@ -220,6 +221,8 @@ def test_unknown_map_key(tmp_path: Path) -> None:
     [
         ("[world]\ndt = -0.01\n", "world.dt", "seconds > 0"),
         ("[world]\nrate = 0\n", "world.rate", "Hz > 0"),
+        ("[world]\noverload_grace = -1\n", "world.overload_grace", "seconds >= 0"),
+        ("[world]\noverload_grace = inf\n", "world.overload_grace", "must be finite"),
         ("[world]\ndt = 'fast'\n", "world.dt", "must be seconds > 0"),
         ("[world]\nmode = 'lockstop'\n", "world.mode", "did you mean 'lockstep'"),
         ("[network]\nloss = 1.5\n", "network.loss", "probability in [0, 1]"),

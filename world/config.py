@@ -74,6 +74,7 @@ class WorldConfig:
             transport=transport,
             tile_size=w.tile_size,
             near_size=w.near_size,
+            overload_grace=w.overload_grace,
         )
 
     def tile_edge(self) -> float:

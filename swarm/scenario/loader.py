@@ -222,7 +222,8 @@ def check_positions(scenario: Scenario, grid: OccupancyGrid | None = None) -> No
 _TOP_KEYS = ("name", "map", "world", "controller", "agents", "groups", "network", "map_changes",
              "movers")  # fmt: skip
 _MAP_KEYS = ("file", "resolution", "subdivide")
-_WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor", "tile_size", "near_size")
+_WORLD_KEYS = ("dt", "rate", "time_limit", "mode", "realtime_factor", "tile_size", "near_size",
+               "overload_grace")  # fmt: skip
 _NETWORK_KEYS = ("delay_ms", "jitter_ms", "loss")
 _AGENT_KEYS = ("id", "start", "goal", "radius", "max_speed", "spawn_at", "fail_at")
 
@@ -306,8 +307,12 @@ def _parse_world(r: TableReader, data: Mapping[str, Any]) -> WorldSpec:
             tbl, "near_size", "world.near_size", lo=0.0,
             what="metres >= 0 (0: no neighbourhood messages)",
         )  # fmt: skip
+    grace = r.number(
+        tbl, "overload_grace", "world.overload_grace", default=d.overload_grace, lo=0.0,
+        what="seconds >= 0 (0: a starved world declares a gone token lost at once)",
+    )  # fmt: skip
     return WorldSpec(dt=dt, rate=rate, time_limit=limit, mode=mode, realtime_factor=factor,
-                     tile_size=tile, near_size=near)  # fmt: skip
+                     tile_size=tile, near_size=near, overload_grace=grace)  # fmt: skip
 
 
 def _parse_controller(r: TableReader, data: Mapping[str, Any]) -> ControllerSpec:

@@ -81,7 +81,9 @@ class WorldSpec:
     ``time_limit`` [s, simulated]; ``mode`` "lockstep" or "realtime"; ``tile_size`` [m] of the
     state tiles (``None``: from the neighbour radius; 0: no tiles, the full state to all);
     ``near_size`` [m]: edge of the tiles of the neighbourhood messages (``None``: half the tile
-    size; 0: none, agents follow the tiles; :mod:`swarm.wire.near`)."""
+    size; 0: none, agents follow the tiles; :mod:`swarm.wire.near`); ``overload_grace`` [s,
+    wall]: in realtime, how long a token that goes while the world is itself starved for CPU
+    may take to come back before its agent is declared lost (:mod:`world.timeliness`)."""
 
     dt: float = 0.01
     rate: float = 20.0
@@ -90,6 +92,7 @@ class WorldSpec:
     realtime_factor: float = 1.0
     tile_size: float | None = None
     near_size: float | None = None
+    overload_grace: float = 10.0
 
 
 @dataclass(frozen=True)
