@@ -3,7 +3,9 @@
 The pairs (``docs/architecture.md``): :mod:`swarm.control.fields_numba` against
 :mod:`swarm.control.static_field` and :mod:`swarm.control.dipole_field`;
 :mod:`swarm.control.safety_numba` against :mod:`swarm.control.safety`; the neighbour selection
-(:mod:`swarm.control.neighbours_numba`) against a plain numpy filter; the distance transform
+(:mod:`swarm.control.neighbours_numba`) against a plain numpy filter; the agent's peer handling
+(:mod:`swarm.agent.peers_numba`) against numpy and :func:`~swarm.agent.predict.compensate_peers`;
+the distance transform
 (:mod:`swarm.core.edt_numba`) against ``scipy.ndimage``, bit for bit. Each twin runs twice: as
 numba JIT code and from the ahead-of-time native build (:mod:`swarm.core.native`, built here
 if missing), which must also agree with the JIT bit for bit (the dipole-flow results depend on
@@ -36,6 +38,7 @@ _KERNELS = {
         "filter_velocity_kernel", "half_plane_qp_kernel", "obstacle_constraints_kernel",
     ),
     "swarm.control.neighbours_numba": ("select_peers",),
+    "swarm.agent.peers_numba": ("near_peers", "peer_state"),
     "swarm.core.edt_numba": ("edt_squared",),
     "swarm.planning.thetastar_numba": ("theta_star_search",),
 }  # fmt: skip
@@ -73,7 +76,7 @@ def near_arrays(
     """:func:`swarm.control.neighbours.near_arrays`' positions, on the kernel of build ``k``."""
     own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
     px, py = float(me.position[0]), float(me.position[1])
-    _idx, pos = k.select_peers(
+    _idx, pos, _vel, _rad, _ages = k.select_peers(
         peers.positions, peers.velocities, peers.radii, peers.ages, own, px, py, radius, extrapolate
     )
     return pos
@@ -254,6 +257,79 @@ def test_neighbour_selection_equals_a_numpy_filter(
     keep = np.isfinite(moved).all(axis=1) & (np.hypot(*moved.T) <= 4.0)
     keep[-1] = False
     np.testing.assert_allclose(got, moved[keep])
+    own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
+    idx, _pos, v, r, a_out = k.select_peers(
+        peers.positions, peers.velocities, peers.radii, peers.ages, own, 0.0, 0.0, 4.0, extrapolate
+    )
+    assert idx.tolist() == np.flatnonzero(keep).tolist()
+    assert np.array_equal(v, vel[keep]) and np.array_equal(r, peers.radii[keep])
+    assert np.array_equal(a_out, np.maximum(ages, 0.0)[keep])  # negative ages count as 0
+
+
+def test_neighbour_selection_takes_non_finite_ages_as_zero(k: SimpleNamespace) -> None:
+    pos = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    ages = np.array([np.nan, -np.inf, 0.5])
+    own = np.zeros(3, dtype=np.bool_)
+    _idx, _pos, _v, _r, a = k.select_peers(
+        pos, np.zeros((3, 2)), np.full(3, 0.3), ages, own, 0.0, 0.0, 4.0, True
+    )
+    assert a.tolist() == [0.0, 0.0, 0.5]
+
+
+def _near_reference(pos, order, own, x, y, reach):  # type: ignore[no-untyped-def]
+    """The rows :meth:`swarm.agent.near.NearView.peers` keeps, in numpy (its former code)."""
+    dx, dy = pos[:, 0] - x, pos[:, 1] - y
+    close = np.flatnonzero(dx * dx + dy * dy <= reach * reach)
+    keep = close[np.argsort(order[close], kind="stable")]
+    return keep[keep != own]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_neighbourhood_peers_equal_numpy(k: SimpleNamespace, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(30):
+        n = int(rng.integers(0, 40))
+        pos = rng.uniform(0, 12, (n, 2))
+        vel = rng.uniform(-1, 1, (n, 2))
+        radii = rng.uniform(0.2, 0.4, n)
+        flags = rng.integers(0, 8, n).astype(np.uint8)
+        order = rng.integers(0, max(n // 2, 1), n).astype(np.uint32)  # ties: the sort is stable
+        own = int(rng.integers(-1, n)) if n else -1
+        x, y, reach = *rng.uniform(0, 12, 2), float(rng.uniform(0.0, 8.0))
+        rows, p, v, r, f = k.near_peers(pos, vel, radii, flags, order, own, x, y, reach)
+        want = _near_reference(pos, order, own, x, y, reach)
+        assert rows.tolist() == want.tolist()
+        assert np.array_equal(p, pos[want]) and np.array_equal(v, vel[want])
+        assert np.array_equal(r, radii[want]) and np.array_equal(f, flags[want])
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("extrapolate", [False, True])
+def test_compiled_peer_state_equals_compensate_peers(
+    k: SimpleNamespace, seed: int, extrapolate: bool
+) -> None:
+    from swarm.agent.predict import compensate_peers
+    from swarm.wire.messages import FLAG_MOVER, FLAG_PARKED
+
+    rng = np.random.default_rng(seed)
+    n = 25
+    pos = rng.uniform(0, 10, (n, 2))
+    vel = rng.uniform(-1, 1, (n, 2))
+    vel[:5] = 0.0  # at rest: parked ones among them do not grow
+    radii = rng.uniform(0.2, 0.4, n)
+    flags = rng.integers(0, 16, n).astype(np.uint8)
+    times = rng.uniform(0.0, 3.0, n)
+    t_now = 2.0  # some times are after it: age 0
+    ages = np.maximum(t_now - times, 0.0)
+    want_p, want_r = compensate_peers(pos, vel, radii, ages, flags, 3.0, 0.4, extrapolate)
+    movers = int(((flags & FLAG_MOVER) != 0).sum())
+    args = (pos, vel, radii, times, t_now, flags, 3.0, 0.4, extrapolate)
+    p, r, a, m = k.peer_state(*args, True, FLAG_PARKED, FLAG_MOVER)
+    assert np.array_equal(a, ages) and m == movers
+    assert np.array_equal(p, want_p) and np.array_equal(r, want_r)
+    p, r, a, m = k.peer_state(*args, False, FLAG_PARKED, FLAG_MOVER)  # ages only
+    assert np.array_equal(p, pos) and np.array_equal(r, radii)
+    assert np.array_equal(a, ages) and m == movers
 
 
 @pytest.mark.parametrize("seed", range(8))

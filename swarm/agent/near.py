@@ -30,6 +30,7 @@ from collections.abc import Callable
 import numpy as np
 
 from swarm.agent.tiles import LOST_TICKS, PeerArrays, decode_shared, no_peers
+from swarm.core.native import twin
 from swarm.transport.base import Subscription, Transport
 from swarm.wire import keys
 from swarm.wire import messages as m
@@ -37,6 +38,8 @@ from swarm.wire.near import NEAR_SPAN, parse_near
 from swarm.wire.tiles import TileId, tile_of
 
 __all__ = ["NearView"]
+
+near_peers = twin("swarm.agent.peers_numba", "near_peers")
 
 _NEWEST = 2  # messages decoded per subscription and receive (older ticks are superseded)
 
@@ -311,19 +314,13 @@ class NearView:
         p = self.held
         if p is None or t_now - p.time > timeout or not len(p.ids):
             return no_peers()
-        dx = p.positions[:, 0] - x
-        dy = p.positions[:, 1] - y
-        close = np.flatnonzero(dx * dx + dy * dy <= self.reach * self.reach)
-        keep = close[np.argsort(p.order[close], kind="stable")]
-        ids = [p.ids[r] for r in keep.tolist()]
-        if self.agent_id in ids:
-            k = ids.index(self.agent_id)
-            del ids[k]
-            keep = np.concatenate([keep[:k], keep[k + 1 :]])
-        times = np.full(len(keep), p.time)
-        return PeerArrays(
-            ids, p.positions[keep], p.velocities[keep], p.radii[keep], times, p.flags[keep]
+        own = p.ids.index(self.agent_id) if self.agent_id in p.ids else -1
+        rows, pos, vel, rad, flags = near_peers(
+            p.positions, p.velocities, p.radii, p.flags, p.order, own, x, y, self.reach
         )
+        ids = p.ids
+        return PeerArrays([ids[r] for r in rows.tolist()], pos, vel, rad,
+                          np.full(len(rows), p.time), flags)  # fmt: skip
 
     def covers(self, x: float, y: float, need: float) -> bool:
         """Whether every body within ``need`` [m] of ``(x, y)`` is in the neighbourhood driven

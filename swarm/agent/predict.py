@@ -11,8 +11,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.agent.parked import parked_at_rest
+from swarm.core.native import twin
 
-__all__ = ["compensate_peers", "predict_own"]
+__all__ = ["compensate_peers", "peer_state", "predict_own"]
+
+peer_state = twin("swarm.agent.peers_numba", "peer_state")
+"""The compiled :func:`compensate_peers` the agent calls each tick, which also takes the peers'
+ages from their times and counts the movers (:func:`swarm.agent.peers_numba.peer_state`)."""
 
 
 def predict_own(

@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from swarm.agent.clock import ClockOffset, Pinger
 from swarm.agent.config import AgentConfig
 from swarm.agent.near import NearView
-from swarm.agent.predict import compensate_peers, predict_own
+from swarm.agent.predict import peer_state, predict_own
 from swarm.agent.report import TickCpu, report_exit
 from swarm.agent.tiles import TileView
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
@@ -511,20 +511,24 @@ class AgentProcess:
         self.ages.append(age)
         assert self._view is not None
         held = self._view.peers(t_now, c.peer_timeout, float(pos[k, 0]), float(pos[k, 1]))
-        ids, ppos, pvel, prad = held.ids, held.positions, held.velocities, held.radii
-        pages = np.maximum(t_now - held.times, 0.0)
+        ids, pvel = held.ids, held.velocities
         if self._keeper is not None and self._keeper.watch(t_now, self._last_position, held):
             self._controller = self._keeper.controller  # around robots parked in the way
         me = measured
-        if c.compensation and age > 0:
+        compensate = c.compensation and age > 0
+        if compensate:
             p_me, v_me = predict_own(pos[k], latest.velocities[k], latest.time, t_now, self._sent,
                                      c.max_accel)  # fmt: skip
             me = AgentState(c.id, p_me, v_me, measured.radius, c.max_speed, goal, age)
-            itself = getattr(getattr(self._controller, "params", None), "extrapolate_peers", 0)
-            ppos, prad = compensate_peers(ppos, pvel, prad, pages, held.flags, c.max_accel,
-                                          c.uncertainty_cap, not itself)  # fmt: skip
+        # The peers' ages and, when compensating, where they can be now (one compiled call:
+        # swarm.agent.peers_numba.peer_state, twin of swarm.agent.predict.compensate_peers).
+        itself = getattr(getattr(self._controller, "params", None), "extrapolate_peers", 0)
+        ppos, prad, pages, n_movers = peer_state(
+            held.positions, pvel, held.radii, held.times, t_now, held.flags, c.max_accel,
+            c.uncertainty_cap, not itself, compensate, m.FLAG_PARKED, m.FLAG_MOVER,
+        )  # fmt: skip
         if 0 < age <= c.stop_age:  # did the tiles cover every peer that can now be near?
-            shift = float(np.hypot(*(me.position - pos[k])))
+            shift = math.hypot(float(me.position[0] - pos[k, 0]), float(me.position[1] - pos[k, 1]))
             need = float(self._controller.neighbour_radius) + latest.vmax * age + shift
             if not self._view.covers(float(pos[k, 0]), float(pos[k, 1]), need):
                 self.coverage_short += 1
@@ -532,9 +536,9 @@ class AgentProcess:
         # (swarm.control.neighbours). Without compensation the agent is blind to the age of its
         # data (ages 0), so a controller that extrapolates by age does not compensate either.
         shown_ages = pages if c.compensation else np.zeros(len(ids))
-        movers = (held.flags & m.FLAG_MOVER) != 0
-        if movers.any():  # people yield to no one (swarm.control.movers)
-            prad = as_seen_by(self._controller, me, ppos, pvel, prad, movers.tolist(),
+        if n_movers:  # people yield to no one (swarm.control.movers)
+            movers = ((held.flags & m.FLAG_MOVER) != 0).tolist()
+            prad = as_seen_by(self._controller, me, ppos, pvel, prad, movers,
                               1.0 / self._reply.rate + pages)  # fmt: skip
         peers = Neighbours(tuple(ids), ppos, pvel, prad, shown_ages)
         if age > c.stop_age:

@@ -30,10 +30,8 @@ def near_arrays(
     returned positions are the moved ones). Non-finite or negative ages count as 0."""
     if len(peers) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-    idx, pos = _pick(me, peers, radius, extrapolate)
-    ages = peers.ages[idx]
-    ages = np.where(np.isfinite(ages), np.maximum(ages, 0.0), 0.0)
-    return pos, peers.velocities[idx], peers.radii[idx], ages
+    _idx, pos, vel, radii, ages = _pick(me, peers, radius, extrapolate)
+    return pos, vel, radii, ages
 
 
 def select_neighbours(
@@ -42,20 +40,15 @@ def select_neighbours(
     """:func:`near_arrays` as :class:`~swarm.control.state.Neighbours` (ids and ages kept)."""
     if len(peers) == 0:
         return peers
-    idx, pos = _pick(me, peers, radius, extrapolate)
-    return Neighbours(
-        tuple(peers.ids[i] for i in idx),
-        pos,
-        peers.velocities[idx],
-        peers.radii[idx],
-        peers.ages[idx],
-    )
+    idx, pos, vel, radii, _ages = _pick(me, peers, radius, extrapolate)
+    return Neighbours(tuple(peers.ids[i] for i in idx), pos, vel, radii, peers.ages[idx])
 
 
 def _pick(
     me: AgentState, peers: Neighbours, radius: float, extrapolate: bool
-) -> tuple[NDArray[np.int64], FloatArray]:
-    own = np.array([i == me.id for i in peers.ids], dtype=np.bool_)
+) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray, FloatArray]:
+    ids = peers.ids
+    own = np.array([i == me.id for i in ids], dtype=np.bool_) if me.id in ids else _none(len(ids))
     return select_peers(
         peers.positions,
         peers.velocities,
@@ -67,3 +60,17 @@ def _pick(
         float(radius),
         bool(extrapolate),
     )
+
+
+_NONE: dict[int, NDArray[np.bool_]] = {}
+
+
+def _none(k: int) -> NDArray[np.bool_]:
+    """``k`` falses, read-only (an agent passes its peers without itself: no mask to build)."""
+    out = _NONE.get(k)
+    if out is None:
+        out = np.zeros(k, dtype=np.bool_)
+        out.setflags(write=False)
+        if len(_NONE) < 256:
+            _NONE[k] = out
+    return out

@@ -24,9 +24,10 @@ def select_peers(
     py: float,
     radius: float,
     extrapolate: bool,
-) -> tuple[NDArray[np.int64], FloatArray]:
-    """Indices and (extrapolated) positions (K', 2) [m] of the kept peers (see
-    :func:`near_arrays`), in their input order."""
+) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Indices, (extrapolated) positions (K', 2) [m], velocities (K', 2), radii (K',) and ages
+    (K', non-finite or negative ones as 0) of the kept peers (see :func:`near_arrays`), in
+    their input order."""
     k = pos.shape[0]
     idx = np.empty(k, dtype=np.int64)
     out = np.empty((k, 2))
@@ -53,11 +54,20 @@ def select_peers(
             out[n, 0] = x
             out[n, 1] = y
             n += 1
-    return idx[:n], out[:n].copy()
+    v = np.empty((n, 2))
+    r = np.empty(n)
+    a = np.empty(n)
+    for i in range(n):
+        j = idx[i]
+        v[i, 0] = vel[j, 0]
+        v[i, 1] = vel[j, 1]
+        r[i] = radii[j]
+        a[i] = max(ages[j], 0.0) if np.isfinite(ages[j]) else 0.0
+    return idx[:n].copy(), out[:n].copy(), v, r, a
 
 
 AOT_EXPORTS = {
-    "select_peers": "Tuple((i8[::1], f8[:, ::1]))(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], "
-    "b1[::1], f8, f8, f8, b1)",
+    "select_peers": "Tuple((i8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1]))(f8[:, ::1], "
+    "f8[:, ::1], f8[::1], f8[::1], b1[::1], f8, f8, f8, b1)",
 }
 """Entry points of the ahead-of-time build (:mod:`swarm.core.native`): numba signatures."""

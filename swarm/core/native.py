@@ -61,6 +61,7 @@ TWIN_MODULES = (
     "swarm.control.fields_numba",
     "swarm.control.safety_numba",
     "swarm.control.neighbours_numba",
+    "swarm.agent.peers_numba",
 )
 """The modules whose ``AOT_EXPORTS`` make up the native build (a build manifest: names only,
 nothing here imports them except :func:`twin` in JIT mode)."""
@@ -70,6 +71,7 @@ _DTYPES: dict[str, np.dtype[Any]] = {
     "f8": np.dtype(np.float64),
     "i8": np.dtype(np.int64),
     "u1": np.dtype(np.uint8),
+    "u4": np.dtype(np.uint32),
     "b1": np.dtype(np.bool_),
 }
 _loaded: dict[str, ModuleType | None] = {}

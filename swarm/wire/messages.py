@@ -16,7 +16,9 @@ The key expressions live in :mod:`swarm.wire.keys`.
 
 from __future__ import annotations
 
+import math
 import re
+import sys
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Union
 
@@ -378,19 +380,32 @@ def decode(data: bytes) -> Message:
 
 
 _IDS = re.compile(r"(?:[A-Za-z0-9_.\-]{1,64}\n)*")
+_IDS_VALID: set[str] = set()  # id lists (joined) found valid: a neighbourhood repeats its ids
+_IDS_VALID_MAX = 1024
+_LITTLE = sys.byteorder == "little"  # the wire's floats are little-endian (``<f8``)
 
 
 def _valid_ids(ids: list[Any]) -> bool:
     """Whether every item is a valid id (:data:`swarm.wire.keys.NAME_PATTERN`), in one pass of
     a regular expression over the ids joined by newlines (no valid id has one: a string with
-    one adds a separator, so the count is checked; ``join`` refuses what is not a string)."""
+    one adds a separator, so the count is checked; ``join`` refuses what is not a string). A
+    list found valid is remembered (a neighbourhood sends the same ids tick after tick)."""
     if not ids:
         return True
     try:
         joined = "\n".join(ids) + "\n"
     except TypeError:
         return False
-    return joined.count("\n") == len(ids) and _IDS.fullmatch(joined) is not None
+    if joined.count("\n") != len(ids):
+        return False
+    if joined in _IDS_VALID:
+        return True
+    ok = _IDS.fullmatch(joined) is not None
+    if ok:
+        if len(_IDS_VALID) >= _IDS_VALID_MAX:
+            _IDS_VALID.clear()
+        _IDS_VALID.add(joined)
+    return ok
 
 
 def _dec_state(d: dict[str, Any], tag: str) -> State:
@@ -415,11 +430,16 @@ def _dec_state(d: dict[str, Any], tag: str) -> State:
                 "field", f"{tag}: field {key!r} has {len(b)} bytes, want {8 * per * n}"
             )
         raw.append(b)
-    floats = np.frombuffer(b"".join(raw), dtype="<f8")
-    if not np.isfinite(floats).all():
+    joined = b"".join(raw)
+    floats = np.frombuffer(joined, dtype="<f8")
+    # One pass over the floats: NaN or inf makes their sum NaN or inf. (Summing in Python over
+    # the bytes: an agent decodes this after sleeping, when a numpy call costs it 60 us of cold
+    # caches and this 25; docs/runtime.md.) A sum that overflows is checked exactly.
+    if not (_LITTLE and math.isfinite(sum(memoryview(joined).cast("d")))):
         bad = [k for k, b in zip(("positions", "velocities", "radii"), raw, strict=True)
                if not np.isfinite(np.frombuffer(b, dtype="<f8")).all()]  # fmt: skip
-        raise MessageError("nonfinite", f"{tag}: field {bad[0]!r} has NaN or inf")
+        if bad:
+            raise MessageError("nonfinite", f"{tag}: field {bad[0]!r} has NaN or inf")
     order = _order(d, tag, n)
     msg = object.__new__(State)
     fields_ = {

@@ -66,6 +66,12 @@ class DipoleFlowController(PaperDipoleFlowController):
         self._best_at = 0.0
         self._recover_until = -math.inf
         self._waypoints = np.asarray(path.waypoints, dtype=np.float64).reshape(-1, 2)
+        # the path as plain floats, for a tick's arithmetic (FlowController._path_xy)
+        self._waypoint_list = [(float(x), float(y)) for x, y in self._waypoints]
+        self._segments = [
+            (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n), float(c))
+            for a, d, n, c in zip(f.starts, f.directions, f.lengths, self._cum[:-1], strict=True)
+        ]
         self._inflated_cache: dict[float, NDArray[np.bool_]] = {}
 
     # -- 1. peers
@@ -88,10 +94,9 @@ class DipoleFlowController(PaperDipoleFlowController):
 
     def path_progress(self, me: AgentState) -> float:
         """Arc length [m] along the path of the agent's foot point on its current segment."""
-        f = self.flow
-        i = min(self.progress, f.n_segments - 1)
-        t = float(np.dot(me.position - f.starts[i], f.directions[i]))
-        return float(self._cum[i] + min(max(t, 0.0), f.lengths[i]))
+        ax, ay, ux, uy, length, at = self._segments[min(self.progress, len(self._segments) - 1)]
+        t = (float(me.position[0]) - ax) * ux + (float(me.position[1]) - ay) * uy
+        return at + min(max(t, 0.0), length)
 
     def path_field(self, me: AgentState) -> FloatArray:
         """The path term (2,) [m]: with ``shortcut``, ``k2`` times the unit vector to the
@@ -101,7 +106,11 @@ class DipoleFlowController(PaperDipoleFlowController):
         otherwise, or when it sees none, eq. (1) of the tracked segments
         (:meth:`FlowController.path_field`, which also keeps the progress and the terminal
         rule)."""
-        base = super().path_field(me)
+        return np.array(self._path_xy(me))
+
+    def _path_xy(self, me: AgentState) -> tuple[float, float]:
+        """:meth:`path_field` as two floats."""
+        base = super()._path_xy(me)
         p = self.params
         corner = p.aim_at_corner and p.track_progress
         if not (p.shortcut or corner) or me.distance_to_goal < p.slow_radius:
@@ -110,12 +119,13 @@ class DipoleFlowController(PaperDipoleFlowController):
         ox, oy = self._origin
         px, py = float(me.position[0]), float(me.position[1])
         i = self.progress
-        ahead = self._waypoints[:i:-1] if p.shortcut else self._waypoints[i + 1 : i + 2]
-        for q in ahead:  # the goal first, down to the segment's end
-            dx, dy = float(q[0]) - px, float(q[1]) - py
+        wp = self._waypoint_list
+        ahead = wp[:i:-1] if p.shortcut else wp[i + 1 : i + 2]
+        for qx, qy in ahead:  # the goal first, down to the segment's end
+            dx, dy = qx - px, qy - py
             n = math.hypot(dx, dy)
-            if n > 1e-9 and segment_free(occ, ox, oy, self._res, px, py, float(q[0]), float(q[1])):
-                return np.array([p.k2 * dx / n, p.k2 * dy / n])
+            if n > 1e-9 and segment_free(occ, ox, oy, self._res, px, py, qx, qy):
+                return p.k2 * dx / n, p.k2 * dy / n
         return base
 
     def _inflated(self, radius: float) -> NDArray[np.bool_]:
@@ -135,22 +145,21 @@ class DipoleFlowController(PaperDipoleFlowController):
         near = self._peers(me, peers)
         if len(near) == 0:
             return np.zeros(2)
-        return self._dipole_sum_arrays(
-            me,
-            np.array(near.positions),
-            np.array(near.velocities),
-            np.array(near.radii),
-            _unit(self.flow_vector(me)),
-        )
+        hx, hy = _unit_xy(*self._flow_xy(me))
+        pos, vel, radii = np.array(near.positions), np.array(near.velocities), np.array(near.radii)
+        return np.array(self._dipole_xy(me, pos, vel, radii, hx, hy))
 
-    def _dipole_sum_arrays(
+    def _dipole_xy(
         self,
         me: AgentState,
         pos: FloatArray,
         vel: FloatArray,
         radii: FloatArray,
-        heading: FloatArray,
-    ) -> FloatArray:
+        hx: float,
+        hy: float,
+    ) -> tuple[float, float]:
+        """:meth:`dipole_vector` of the selected peers' arrays and the unit heading
+        ``(hx, hy)``, as two floats."""
         p = self.params
         c = p.moment_scale
         ox, oy = self._origin
@@ -158,12 +167,11 @@ class DipoleFlowController(PaperDipoleFlowController):
         if p.conflict_gate and len(pos):
             sp = self.speed(me)
             w = conflict_weights_at(
-                float(me.position[0]), float(me.position[1]),
-                sp * float(heading[0]), sp * float(heading[1]), me.radius, pos, vel, radii,
-                p.conflict_horizon, p.conflict_clearance, p.conflict_near,
+                float(me.position[0]), float(me.position[1]), sp * hx, sp * hy, me.radius,
+                pos, vel, radii, p.conflict_horizon, p.conflict_clearance, p.conflict_near,
             )  # fmt: skip
             moments = moments * w[:, None]
-        out: FloatArray = pair_force_sum(
+        out = pair_force_sum(
             float(me.position[0]),
             float(me.position[1]),
             c * float(me.velocity[0]),
@@ -181,8 +189,8 @@ class DipoleFlowController(PaperDipoleFlowController):
             p.gap_influence,
             p.pass_on_right,
             p.pass_gain,
-            float(heading[0]),
-            float(heading[1]),
+            hx,
+            hy,
             self._stack,
             ox,
             oy,
@@ -190,9 +198,11 @@ class DipoleFlowController(PaperDipoleFlowController):
             p.safety_margin,
             p.obstacle_margin,
         )
+        fx, fy = float(out[0]), float(out[1])
         if p.fade_near_goal:
-            out = out * min(1.0, me.distance_to_goal / p.slow_radius)
-        return out
+            fade = min(1.0, me.distance_to_goal / p.slow_radius)
+            fx, fy = fx * fade, fy * fade
+        return fx, fy
 
     def _in_the_open(self, me: AgentState) -> bool:
         """Whether the agent is at least ``steer_only_clearance`` [m] clear of every static
@@ -249,56 +259,56 @@ class DipoleFlowController(PaperDipoleFlowController):
         pos, vel, radii, ages = near_arrays(
             me, peers, p.neighbour_radius, extrapolate=p.extrapolate_peers
         )
-        flow = self.flow_vector(me)
-        heading = _unit(flow)
-        f_dip = self._dipole_sum_arrays(me, pos, vel, radii, heading) if len(pos) else np.zeros(2)
+        # plain floats from here on (FlowController._path_xy says why)
+        hx, hy = _unit_xy(*self._flow_xy(me))
+        fx, fy = self._dipole_xy(me, pos, vel, radii, hx, hy) if len(pos) else (0.0, 0.0)
         in_the_open = self._in_the_open(me)
         if p.steer_only and in_the_open:
-            f_dip = f_dip - min(float(f_dip[0] * heading[0] + f_dip[1] * heading[1]), 0.0) * heading
-        unit_flow = heading
+            back = min(fx * hx + fy * hy, 0.0)
+            fx, fy = fx - back * hx, fy - back * hy
+        ux, uy = hx, hy
         if self._recovering(me, t):
-            unit_flow = _unit(heading + np.array([heading[1], -heading[0]]))
-        total = p.alpha * unit_flow + p.beta * f_dip
-        norm = float(np.hypot(total[0], total[1]))
+            ux, uy = _unit_xy(hx + hy, hy - hx)
+        tx, ty = p.alpha * ux + p.beta * fx, p.alpha * uy + p.beta * fy
+        norm = math.hypot(tx, ty)
         if norm < 1e-12:
-            v = np.zeros(2)
-        elif p.speed_from_field:
-            v = self.speed(me) * total / max(norm, 1.0)
+            vx = vy = 0.0
         else:
-            v = self.speed(me) * total / norm
+            sp, d = self.speed(me), (max(norm, 1.0) if p.speed_from_field else norm)
+            vx, vy = sp * tx / d, sp * ty / d
         if p.anticipate and len(pos):
             cx, cy = anticipation_at(
-                x, y, float(v[0]), float(v[1]),
-                me.radius, pos, vel, radii, float(heading[0]), float(heading[1]),
+                x, y, vx, vy,
+                me.radius, pos, vel, radii, hx, hy,
                 p.anticipation_horizon,
                 p.anticipation_clearance if in_the_open else p.anticipation_clearance_walls,
                 p.anticipation_share,
                 p.anticipation_tau,
             )  # fmt: skip
             if cx != 0.0 or cy != 0.0:
-                v = np.array([v[0] + cx, v[1] + cy])
-                sp = float(np.hypot(v[0], v[1]))
+                vx, vy = vx + cx, vy + cy
+                sp = math.hypot(vx, vy)
                 if sp > me.max_speed:
-                    v = v * (me.max_speed / sp)
+                    vx, vy = vx * (me.max_speed / sp), vy * (me.max_speed / sp)
         if p.safety_filter:
-            v = self._filter_arrays(me, pos, radii, ages, v, period)
-        if not (math.isfinite(v[0]) and math.isfinite(v[1])):
+            vx, vy = self._filter_xy(me, pos, radii, ages, vx, vy, period)
+        if not (math.isfinite(vx) and math.isfinite(vy)):
             return np.zeros(2)
-        out: FloatArray = v
-        return out
+        return np.array([vx, vy])
 
     # -- 6. safety
-    def _filter_arrays(
+    def _filter_xy(
         self,
         me: AgentState,
         pos: FloatArray,
         radii: FloatArray,
         ages: FloatArray,
-        v: FloatArray,
+        vx: float,
+        vy: float,
         period: float,
-    ) -> FloatArray:
-        """The safety filter: the compiled ``filter_velocity_kernel`` and
-        ``obstacle_constraints_kernel`` of :mod:`swarm.control.safety_numba` (references:
+    ) -> tuple[float, float]:
+        """The safety filter of the command ``(vx, vy)``: the compiled ``filter_velocity_kernel``
+        and ``obstacle_constraints_kernel`` of :mod:`swarm.control.safety_numba` (references:
         ``filter_velocity`` and ``obstacle_constraints`` of :mod:`swarm.control.safety`)."""
         p = self.params
         ox, oy = self._origin
@@ -306,9 +316,9 @@ class DipoleFlowController(PaperDipoleFlowController):
         dist, normals = obstacle_constraints_kernel(
             self._occupied, ox, oy, self._res, px, py, me.radius + 0.8, 8
         )
-        vx, vy = filter_velocity_kernel(
-            float(v[0]),
-            float(v[1]),
+        out: tuple[float, float] = filter_velocity_kernel(
+            vx,
+            vy,
             px,
             py,
             me.radius,
@@ -328,10 +338,9 @@ class DipoleFlowController(PaperDipoleFlowController):
             0.9 * p.max_accel * period,
             p.stopping_certificate,
         )
-        return np.array([vx, vy])
+        return out
 
 
-def _unit(v: FloatArray) -> FloatArray:
-    n = float(np.hypot(v[0], v[1]))
-    out: FloatArray = v / n if n > 1e-12 else np.zeros(2)
-    return out
+def _unit_xy(x: float, y: float) -> tuple[float, float]:
+    n = math.hypot(x, y)
+    return (x / n, y / n) if n > 1e-12 else (0.0, 0.0)

@@ -13,6 +13,7 @@ It does not import the planner (any object with ``.waypoints`` will do as a path
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import numpy as np
@@ -73,19 +74,25 @@ class FlowController:
     def path_field(self, me: AgentState) -> FloatArray:
         """The attractive path term (2,) [m]: eq. (1), or ``k2 * unit(goal - p)`` within
         ``slow_radius`` of the goal (terminal rule)."""
-        to_goal = me.goal - me.position
-        dist = float(np.linalg.norm(to_goal))
+        return np.array(self._path_xy(me))
+
+    def _path_xy(self, me: AgentState) -> tuple[float, float]:
+        """:meth:`path_field` as two floats (a tick's arithmetic on plain floats: on the
+        agent's cold caches each numpy call on a 2-vector costs it tens of us,
+        ``docs/runtime.md``)."""
+        px, py = float(me.position[0]), float(me.position[1])
+        dx, dy = float(me.goal[0]) - px, float(me.goal[1]) - py
+        dist = math.sqrt(dx * dx + dy * dy)
         if dist < self.params.slow_radius:
-            out: FloatArray = self.params.k2 * to_goal / max(dist, 1e-12)
-            return out
+            k2, d = self.params.k2, max(dist, 1e-12)
+            return k2 * dx / d, k2 * dy / d
         lo, hi = self._segment_window(me)
         f = self.flow
-        px, py = float(me.position[0]), float(me.position[1])
         fx, fy, k = flow_at(
             f.starts, f.directions, f.lengths, f.k1, f.k2, f.clamp_to_segment, px, py, lo, hi
         )
         self._on_segment(k)
-        return np.array([fx, fy])
+        return fx, fy
 
     def _segment_window(self, me: AgentState) -> tuple[int, int]:
         """The segments ``lo <= i < hi`` eq. (1) may use; all of them in the literal form."""
@@ -97,6 +104,10 @@ class FlowController:
     def flow_vector(self, me: AgentState) -> FloatArray:
         """``F_flow = F_a + F_r`` (2,) [m] at the agent's position (:class:`FlowField` and
         :class:`ObstacleField`, evaluated by their compiled one-point kernels)."""
+        return np.array(self._flow_xy(me))
+
+    def _flow_xy(self, me: AgentState) -> tuple[float, float]:
+        """:meth:`flow_vector` as two floats."""
         p = self.params
         ox, oy = self._origin
         rx, ry = obstacle_repulsion_at(
@@ -110,8 +121,8 @@ class FlowController:
             p.obstacle_influence,
             p.obstacle_min_distance,
         )
-        out: FloatArray = self.path_field(me) + np.array([rx, ry])
-        return out
+        fx, fy = self._path_xy(me)
+        return fx + rx, fy + ry
 
     def direction(self, me: AgentState, peers: Neighbours) -> FloatArray:
         """Unit direction (2,) of motion (zero when undefined)."""
