@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -57,12 +58,12 @@ class AgentState:
         object.__setattr__(self, "max_speed", float(self.max_speed))
         object.__setattr__(self, "age", max(float(self.age), 0.0))
 
-    @property
+    @cached_property
     def distance_to_goal(self) -> float:
-        """``|goal - position|`` [m]."""
-        return math.hypot(
-            float(self.goal[0] - self.position[0]), float(self.goal[1] - self.position[1])
-        )
+        """``|goal - position|`` [m] (computed once: a controller asks it several times a
+        tick; the state is immutable)."""
+        g, p = self.goal, self.position
+        return math.hypot(float(g[0]) - float(p[0]), float(g[1]) - float(p[1]))
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,6 +7,7 @@ error text) and returns the value or raises :class:`MessageError`.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,7 @@ __all__ = [
     "number",
     "pair",
     "text",
+    "valid_ids",
 ]
 
 
@@ -105,3 +107,31 @@ def count(d: dict[str, Any], key: str, tag: str) -> int:
     if v < 0:
         raise MessageError("field", f"{tag}: field {key!r} is negative")
     return v
+
+
+_IDS = re.compile(r"(?:[A-Za-z0-9_.\-]{1,64}\n)*")
+_IDS_VALID: set[str] = set()  # id lists (joined) found valid: a neighbourhood repeats its ids
+_IDS_VALID_MAX = 1024
+
+
+def valid_ids(ids: list[Any]) -> bool:
+    """Whether every item is a valid id (:data:`swarm.wire.keys.NAME_PATTERN`), in one pass of
+    a regular expression over the ids joined by newlines (no valid id has one: a string with
+    one adds a separator, so the count is checked; ``join`` refuses what is not a string). A
+    list found valid is remembered (a neighbourhood sends the same ids tick after tick)."""
+    if not ids:
+        return True
+    try:
+        joined = "\n".join(ids) + "\n"
+    except TypeError:
+        return False
+    if joined.count("\n") != len(ids):
+        return False
+    if joined in _IDS_VALID:
+        return True
+    ok = _IDS.fullmatch(joined) is not None
+    if ok:
+        if len(_IDS_VALID) >= _IDS_VALID_MAX:
+            _IDS_VALID.clear()
+        _IDS_VALID.add(joined)
+    return ok

@@ -17,7 +17,6 @@ The key expressions live in :mod:`swarm.wire.keys`.
 from __future__ import annotations
 
 import math
-import re
 import sys
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Union
@@ -379,33 +378,7 @@ def decode(data: bytes) -> Message:
         raise MessageError("field", f"{tag}: {exc}") from None
 
 
-_IDS = re.compile(r"(?:[A-Za-z0-9_.\-]{1,64}\n)*")
-_IDS_VALID: set[str] = set()  # id lists (joined) found valid: a neighbourhood repeats its ids
-_IDS_VALID_MAX = 1024
 _LITTLE = sys.byteorder == "little"  # the wire's floats are little-endian (``<f8``)
-
-
-def _valid_ids(ids: list[Any]) -> bool:
-    """Whether every item is a valid id (:data:`swarm.wire.keys.NAME_PATTERN`), in one pass of
-    a regular expression over the ids joined by newlines (no valid id has one: a string with
-    one adds a separator, so the count is checked; ``join`` refuses what is not a string). A
-    list found valid is remembered (a neighbourhood sends the same ids tick after tick)."""
-    if not ids:
-        return True
-    try:
-        joined = "\n".join(ids) + "\n"
-    except TypeError:
-        return False
-    if joined.count("\n") != len(ids):
-        return False
-    if joined in _IDS_VALID:
-        return True
-    ok = _IDS.fullmatch(joined) is not None
-    if ok:
-        if len(_IDS_VALID) >= _IDS_VALID_MAX:
-            _IDS_VALID.clear()
-        _IDS_VALID.add(joined)
-    return ok
 
 
 def _dec_state(d: dict[str, Any], tag: str) -> State:
@@ -414,7 +387,7 @@ def _dec_state(d: dict[str, Any], tag: str) -> State:
     message as the read-only views they already are."""
     ids = f.need(d, "ids", list, tag)
     n = len(ids)
-    if not _valid_ids(ids):
+    if not f.valid_ids(ids):
         raise MessageError("field", f"{tag}: field 'ids' must be valid ids")
     flags = f.need(d, "flags", bytes, tag)
     if len(flags) != n:
