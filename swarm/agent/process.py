@@ -52,6 +52,7 @@ from swarm.agent.near import NearView
 from swarm.agent.predict import peer_state, predict_own
 from swarm.agent.report import TickCpu, report_exit
 from swarm.agent.tiles import TileView
+from swarm.control.state import AgentState, Neighbours
 from swarm.core.errors import EXIT_BAD_INPUT, EXIT_NOT_ARRIVED, EXIT_OK
 from swarm.transport.base import PendingQuery, Transport
 from swarm.wire import keys
@@ -99,6 +100,7 @@ class AgentProcess:
         self._phase = "spawn"
         self._started = clock()
         self._start = config.start
+        self._goal = np.array(config.goal, dtype=np.float64)  # what AgentState takes, once
         self._query: PendingQuery | None = None
         self._reply: m.SpawnReply | None = None
         self._token: Any = None
@@ -492,12 +494,9 @@ class AgentProcess:
 
     def _drive(self, latest: m.State, k: int, now: float) -> None:
         c = self.config
-        from swarm.control.movers import as_seen_by
-        from swarm.control.state import AgentState, Neighbours
-
         assert self._reply is not None
         pos = latest.positions
-        goal = np.asarray(c.goal, dtype=np.float64)
+        goal = self._goal
         self._last_position = (float(pos[k, 0]), float(pos[k, 1]))
         measured = AgentState(c.id, pos[k], latest.velocities[k], float(latest.radii[k]),
                               c.max_speed, goal)  # fmt: skip
@@ -537,6 +536,8 @@ class AgentProcess:
         # data (ages 0), so a controller that extrapolates by age does not compensate either.
         shown_ages = pages if c.compensation else np.zeros(len(ids))
         if n_movers:  # people yield to no one (swarm.control.movers)
+            from swarm.control.movers import as_seen_by
+
             movers = ((held.flags & m.FLAG_MOVER) != 0).tolist()
             prad = as_seen_by(self._controller, me, ppos, pvel, prad, movers,
                               1.0 / self._reply.rate + pages)  # fmt: skip

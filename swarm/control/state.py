@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -58,10 +57,9 @@ class AgentState:
         object.__setattr__(self, "max_speed", float(self.max_speed))
         object.__setattr__(self, "age", max(float(self.age), 0.0))
 
-    @cached_property
+    @property
     def distance_to_goal(self) -> float:
-        """``|goal - position|`` [m] (computed once: a controller asks it several times a
-        tick; the state is immutable)."""
+        """``|goal - position|`` [m]."""
         g, p = self.goal, self.position
         return math.hypot(float(g[0]) - float(p[0]), float(g[1]) - float(p[1]))
 
