@@ -60,9 +60,8 @@ class AgentState:
     @property
     def distance_to_goal(self) -> float:
         """``|goal - position|`` [m]."""
-        return math.hypot(
-            float(self.goal[0] - self.position[0]), float(self.goal[1] - self.position[1])
-        )
+        g, p = self.goal, self.position
+        return math.hypot(float(g[0]) - float(p[0]), float(g[1]) - float(p[1]))
 
 
 @dataclass(frozen=True, eq=False)
