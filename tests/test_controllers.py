@@ -252,6 +252,22 @@ def test_dipole_flow_stops_on_a_non_finite_own_state(bad: str) -> None:
         np.testing.assert_array_equal(ctrl.command(me, crowd, 0.0), [0.0, 0.0])
 
 
+@pytest.mark.parametrize("public", ["path_field", "flow_vector"])
+def test_a_subclass_overriding_the_public_field_still_steers(public: str) -> None:
+    """The controllers compute on floats (``_path_xy``, ``_flow_xy``); a subclass written
+    against the public ``path_field`` or ``flow_vector`` alone still steers the command."""
+
+    def north(self: DipoleFlowController, me: AgentState) -> np.ndarray:
+        return np.array([0.0, 1.0])
+
+    north_bound = type("NorthBound", (DipoleFlowController,), {public: north})
+    me = state("a1", (8.0, 5.0), (0.0, 0.0), (18.0, 5.0))
+    plain = DipoleFlowController(path((2, 5), (18, 5)), OPEN).command(me, Neighbours.empty(), 0.0)
+    turned = north_bound(path((2, 5), (18, 5)), OPEN).command(me, Neighbours.empty(), 0.0)
+    assert plain[0] > 0.1 and abs(plain[1]) < 1e-9  # along the path, east (from rest)
+    assert turned[1] > 0.1 and abs(turned[0]) < 0.2 * turned[1]  # the subclass's field, north
+
+
 def test_extrapolate_peers_flag_moves_stale_peers() -> None:
     me = state("a1", (8.0, 5.0), (1.0, 0.0), (18.0, 5.0))
     stale = peers(("a2",), [[13.0, 5.0]], [[-1.0, 0.0]], [R], [2.0])  # now at 11 m

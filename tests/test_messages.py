@@ -121,6 +121,26 @@ def test_bad_bytes_rejected(data: bytes, reason: str) -> None:
     assert err.value.reason == reason
 
 
+@pytest.mark.parametrize("n", [3, 200, 201, 1000])  # both ways of checking the floats
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_state_floats_are_checked_at_any_size(n: int, bad: float) -> None:
+    rng = np.random.default_rng(n)
+    ids = tuple(f"a{i}" for i in range(n))
+    st = m.State(1, 0.1, ids, rng.normal(size=(n, 2)), rng.normal(size=(n, 2)),
+                 np.full(n, 0.3), np.ones(n, dtype=np.uint8))  # fmt: skip
+    assert len(m.decode(m.encode(st)).ids) == n
+    d = msgpack.unpackb(m.encode(st))
+    for key in ("positions", "velocities", "radii"):
+        arr = np.frombuffer(d[key], "<f8").copy()
+        arr[int(rng.integers(0, len(arr)))] = bad
+        with pytest.raises(m.MessageError, match=f"nonfinite.*{key}"):
+            m.decode(msgpack.packb(dict(d, **{key: arr.tobytes()}), use_bin_type=True))
+    # finite floats whose sum overflows: accepted (the exact check after the quick one)
+    huge = np.full(2 * n, 1.7e308)
+    st = m.decode(msgpack.packb(dict(d, positions=huge.tobytes()), use_bin_type=True))
+    assert isinstance(st, m.State) and st.positions[0, 0] == 1.7e308
+
+
 def test_state_with_nan_or_wrong_length_rejected() -> None:
     d = msgpack.unpackb(m.encode(_state()))
     pos = np.frombuffer(d["positions"], "<f8").copy()

@@ -379,6 +379,7 @@ def decode(data: bytes) -> Message:
 
 
 _LITTLE = sys.byteorder == "little"  # the wire's floats are little-endian (``<f8``)
+_PY_SUM_BODIES = 200  # up to this many bodies a state's floats are checked by a Python sum
 
 
 def _dec_state(d: dict[str, Any], tag: str) -> State:
@@ -405,10 +406,14 @@ def _dec_state(d: dict[str, Any], tag: str) -> State:
         raw.append(b)
     joined = b"".join(raw)
     floats = np.frombuffer(joined, dtype="<f8")
-    # One pass over the floats: NaN or inf makes their sum NaN or inf. (Summing in Python over
-    # the bytes: an agent decodes this after sleeping, when a numpy call costs it 60 us of cold
-    # caches and this 25; docs/runtime.md.) A sum that overflows is checked exactly.
-    if not (_LITTLE and math.isfinite(sum(memoryview(joined).cast("d")))):
+    # NaN or inf makes the floats' sum NaN or inf. A neighbourhood's few hundred floats are
+    # summed in Python: an agent decodes it after sleeping, when numpy's check costs 68 us of
+    # cold caches and this 28 (docs/runtime.md); numpy is faster beyond that. A sum that
+    # overflows is checked exactly.
+    small = _LITTLE and n <= _PY_SUM_BODIES
+    if not (
+        math.isfinite(sum(memoryview(joined).cast("d"))) if small else np.isfinite(floats).all()
+    ):
         bad = [k for k, b in zip(("positions", "velocities", "radii"), raw, strict=True)
                if not np.isfinite(np.frombuffer(b, dtype="<f8")).all()]  # fmt: skip
         if bad:

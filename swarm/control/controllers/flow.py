@@ -56,6 +56,10 @@ class FlowController:
         self._stack = self.obstacles.stack
         self._origin = (float(grid.origin[0]), float(grid.origin[1]))
         self._res = float(grid.resolution)
+        # A subclass that overrides the public path_field / flow_vector (and not their float
+        # forms) keeps being called where the controllers use the float forms.
+        self._own_path = _overrides(type(self), "path_field", "_path_xy")
+        self._own_flow = _overrides(type(self), "flow_vector", "_flow_xy")
 
     @property
     def neighbour_radius(self) -> float:
@@ -108,6 +112,9 @@ class FlowController:
 
     def _flow_xy(self, me: AgentState) -> tuple[float, float]:
         """:meth:`flow_vector` as two floats."""
+        if self._own_flow:
+            v = self.flow_vector(me)
+            return float(v[0]), float(v[1])
         p = self.params
         ox, oy = self._origin
         rx, ry = obstacle_repulsion_at(
@@ -121,7 +128,11 @@ class FlowController:
             p.obstacle_influence,
             p.obstacle_min_distance,
         )
-        fx, fy = self._path_xy(me)
+        if self._own_path:
+            f = self.path_field(me)
+            fx, fy = float(f[0]), float(f[1])
+        else:
+            fx, fy = self._path_xy(me)
         return fx + rx, fy + ry
 
     def direction(self, me: AgentState, peers: Neighbours) -> FloatArray:
@@ -134,3 +145,14 @@ class FlowController:
             return np.zeros(2)
         out: FloatArray = self.speed(me) * self.direction(me, peers)
         return out
+
+
+def _overrides(cls: type, public: str, private: str) -> bool:
+    """Whether ``cls`` defines ``public`` in a class more derived than the one defining its
+    float form ``private`` (a subclass written against the public method alone)."""
+    mro = cls.__mro__
+
+    def depth(name: str) -> int:
+        return next(i for i, k in enumerate(mro) if name in vars(k))
+
+    return depth(public) < depth(private)
