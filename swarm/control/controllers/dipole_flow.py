@@ -59,18 +59,20 @@ class DipoleFlowController(PaperDipoleFlowController):
             wp = np.asarray(path.waypoints, dtype=np.float64)
             self.flow = FlowField(wp, self.params.k1, self.params.k2, clamp_to_segment=True)
         f = self.flow
-        self._cum = np.concatenate([[0.0], np.cumsum(f.lengths)])  # arc length at a_i [m]
         self._occupied = np.ascontiguousarray(grid.occupied, dtype=np.bool_)
         self._last_t: float | None = None
         self._best_progress = -math.inf
         self._best_at = 0.0
         self._recover_until = -math.inf
-        self._waypoints = np.asarray(path.waypoints, dtype=np.float64).reshape(-1, 2)
-        # the path as plain floats, for a tick's arithmetic (FlowController._path_xy)
-        self._waypoint_list = [(float(x), float(y)) for x, y in self._waypoints]
+        # the path as plain floats, for a tick's arithmetic (FlowController._path_xy): the
+        # waypoints, and per segment its start, unit direction, length and the arc length at
+        # its start [m]
+        wp = np.asarray(path.waypoints, dtype=np.float64).reshape(-1, 2)
+        self._waypoint_list = [(float(x), float(y)) for x, y in wp]
+        cum = np.concatenate([[0.0], np.cumsum(f.lengths)])
         self._segments = [
             (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n), float(c))
-            for a, d, n, c in zip(f.starts, f.directions, f.lengths, self._cum[:-1], strict=True)
+            for a, d, n, c in zip(f.starts, f.directions, f.lengths, cum[:-1], strict=True)
         ]
         self._inflated_cache: dict[float, NDArray[np.bool_]] = {}
 
